@@ -1,0 +1,48 @@
+"""jaxgear: differentiable simulation of gearbox and bearing vibration with faults."""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from ._components import Dof as Dof
+from ._components import PedestalBlock as PedestalBlock
+from ._components import PointMass as PointMass
+from ._components import Spring as Spring
+from ._components import pedestal_block as pedestal_block
+from ._contact import bearing_force as bearing_force
+from ._contact import contact_loads as contact_loads
+from ._contact import smooth_positive as smooth_positive
+from ._errors import JaxgearError as JaxgearError
+from ._errors import ParameterError as ParameterError
+from ._errors import SimulationError as SimulationError
+from ._faults import KINDS as FAULT_KINDS
+from ._faults import LocalizedFault as LocalizedFault
+from ._faults import fault as fault
+from ._faults import fault_depths as fault_depths
+from ._geometry import BearingGeometry as BearingGeometry
+from ._geometry import bearing as bearing
+from ._geometry import catalogue as catalogue
+from ._geometry import custom_bearing as custom_bearing
+from ._geometry import hertz_kb as hertz_kb
+from ._kinematics import FaultFrequencies as FaultFrequencies
+from ._kinematics import fault_frequencies as fault_frequencies
+from ._params import get_path as get_path
+from ._params import set_path as set_path
+from ._params import to_toml as to_toml
+from ._params import with_fault as with_fault
+from ._rig import Operating as Operating
+from ._rig import Rig as Rig
+from ._rig import assemble as assemble
+from ._rig import dof_table as dof_table
+from ._rigs import DEFAULT_FAULT_WIDTH as DEFAULT_FAULT_WIDTH
+from ._rigs import rig as rig
+from ._simulate import DEFAULT_DT as DEFAULT_DT
+from ._simulate import Signal as Signal
+from ._simulate import simulate as simulate
+from ._simulate import static_equilibrium as static_equilibrium
+from ._spectra import line_db as line_db
+from ._spectra import squared_envelope_spectrum as squared_envelope_spectrum
+from ._spectra import welch_psd as welch_psd
+
+try:
+    __version__ = version("jaxgear")
+except PackageNotFoundError:  # running from a source tree
+    __version__ = "0.1.0.dev0"

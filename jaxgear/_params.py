@@ -1,0 +1,251 @@
+"""Parameter trees as dotted paths and TOML: read, write, override.
+
+A path such as ``blocks.de.geometry.kb`` walks dict keys and module fields of a
+`Rig`. `to_toml` prints every settable value with its unit and provenance tag
+([S] stated, [D] derived, [A] assumed: see ../shared/reference/MODEL.md);
+`load_config` and `set_path` take the same paths back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from ._errors import ParameterError
+from ._faults import LocalizedFault
+from ._geometry import PROVENANCE as GEOMETRY_PROVENANCE
+from ._rig import Rig
+from ._rigs import PROVENANCE
+from ._rigs import rig as builtin_rig
+
+UNITS = {
+    "n_balls": "count per row",
+    "rows": "count",
+    "d_ball": "m",
+    "d_pitch": "m",
+    "contact_angle": "rad",
+    "clearance": "m (negative: preload)",
+    "kb": "N/m^n",
+    "exponent": "-",
+    "shaft_mass": "kg",
+    "ped_mass": "kg",
+    "res_mass": "kg",
+    "mass": "kg or kg m^2",
+    "ped_kx": "N/m",
+    "ped_ky": "N/m",
+    "res_k": "N/m",
+    "k": "N/m or N m/rad",
+    "ped_cx": "N s/m",
+    "ped_cy": "N s/m",
+    "res_c": "N s/m",
+    "bear_c": "N s/m",
+    "c": "N s/m or N m s/rad",
+    "slip_fraction": "fraction of ball spacing",
+    "sharpness": "1/m",
+    "load_x": "N",
+    "load_y": "N",
+    "load": "N or N m",
+    "speed_ratio": "-",
+    "kind": "0 none, 1 outer, 2 inner, 3 ball",
+    "width": "m (slot width 2x)",
+    "depth": "m (physical slot depth)",
+    "angle": "rad",
+    "ball": "index",
+    "edge": "fraction of half-width",
+    "equal_depths": "0 or 1",
+    "shaft_hz": "Hz",
+    "gravity": "m/s^2",
+    "cage_angle0": "rad",
+}
+
+#: Fields that parameter identification may train (issue: identification).
+FITTABLE = ("ped_kx", "ped_ky", "ped_cx", "ped_cy", "res_k", "res_c", "bear_c")
+
+_SKIP = {"name", "a", "b", "dof", "sensor"}  # topology and labels: not settable
+
+
+def _children(node):
+    if isinstance(node, dict):
+        return list(node.items())
+    if isinstance(node, eqx.Module):
+        return [(f.name, getattr(node, f.name)) for f in dataclasses.fields(node)]
+    return None
+
+
+def flatten(tree) -> list[tuple[str, object]]:
+    """All settable (path, value) pairs of a parameter tree, in tree order."""
+    out = []
+
+    def walk(node, prefix):
+        kids = _children(node)
+        if kids is None:
+            out.append((prefix, node))
+            return
+        for k, v in kids:
+            if k not in _SKIP:
+                walk(v, f"{prefix}.{k}" if prefix else k)
+
+    walk(tree, "")
+    return out
+
+
+def _unknown(path: str, tree) -> ParameterError:
+    known = [p for p, _ in flatten(tree)]
+    close = difflib.get_close_matches(path, known, n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    return ParameterError(f"unknown parameter path {path!r}{hint}")
+
+
+def get_path(tree, path: str):
+    """The value at a dotted path."""
+    node = tree
+    for part in path.split("."):
+        kids = _children(node)
+        if kids is None or part not in dict(kids) or part in _SKIP:
+            raise _unknown(path, tree)
+        node = dict(kids)[part]
+    return node
+
+
+def _coerce(path: str, old, value):
+    if isinstance(old, jax.Array):
+        try:
+            new = np.asarray(value, dtype=old.dtype)
+            return np.broadcast_to(new, old.shape).copy() if old.ndim else new
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"{path}: expected a number{'' if old.ndim == 0 else ' or list'} of "
+                f"shape {tuple(old.shape)}, got {value!r}"
+            ) from None
+    if isinstance(old, bool) or not isinstance(old, (int, float)):
+        raise ParameterError(f"{path} is not settable")
+    try:
+        new = type(old)(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{path}: expected {type(old).__name__}, got {value!r}") from None
+    if isinstance(old, int) and new != value:
+        raise ParameterError(f"{path}: expected an integer, got {value!r}")
+    return new
+
+
+def set_path(tree, path: str, value):
+    """A copy of ``tree`` with the value at ``path`` replaced (validated)."""
+    get_path(tree, path)  # raises a named error for an unknown path
+
+    def rec(node, parts):
+        key, rest = parts[0], parts[1:]
+        child = node[key] if isinstance(node, dict) else getattr(node, key)
+        new = rec(child, rest) if rest else _coerce(path, child, value)
+        if isinstance(node, dict):
+            return {**node, key: new}
+        return dataclasses.replace(node, **{key: new})
+
+    return rec(tree, path.split("."))
+
+
+def parse_assignment(text: str) -> tuple[str, object]:
+    """Parse ``PATH=VALUE`` (VALUE in TOML syntax: 1e9, [0.1, 0.2], true)."""
+    if "=" not in text:
+        raise ParameterError(f"--set expects PATH=VALUE, got {text!r}")
+    path, raw = (s.strip() for s in text.split("=", 1))
+    if not path or not raw:
+        raise ParameterError(f"--set expects PATH=VALUE, got {text!r}")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise ParameterError(f"--set {path}: cannot parse value {raw!r}") from None
+    return path, value
+
+
+def provenance(rig: Rig, path: str) -> str:
+    field = path.rsplit(".", 1)[-1]
+    table = PROVENANCE.get(rig.name, {})
+    if path in table:
+        return table[path]
+    if ".geometry." in path:
+        return GEOMETRY_PROVENANCE.get(field, "[A]")
+    if ".fault." in path:
+        return "user fault specification (default: healthy)"
+    return "[A]"
+
+
+def _fmt(value) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    arr = np.asarray(value)
+    if arr.ndim:
+        return "[" + ", ".join(_fmt(v) for v in arr.tolist()) + "]"
+    v = arr.item()
+    return repr(v) if isinstance(v, (int, float)) else f'"{v}"'
+
+
+def to_toml(rig: Rig, *, only=None) -> str:
+    """The parameter tree as TOML, each value commented with unit and provenance.
+
+    Args:
+        only: field names to keep (e.g. `FITTABLE`); default all.
+    """
+    lines = [
+        f"# jaxgear parameters, rig {rig.name!r}; SI units. Tags: [S] stated in a source,",
+        "# [D] derived from [S], [A] assumed (see ../shared/reference/MODEL.md).",
+        f"# sensor DOF: {rig.sensor}",
+        f'rig = "{rig.name}"',
+    ]
+    table = None
+    for path, value in flatten(rig):
+        head, _, field = path.rpartition(".")
+        if only is not None and field not in only:
+            continue
+        if head != table:
+            lines += ["", f"[{head}]"]
+            table = head
+        unit = UNITS.get(field, "-")
+        lines.append(f"{field} = {_fmt(value)}  # {unit}; {provenance(rig, path)}")
+    return "\n".join(lines) + "\n"
+
+
+def load_config(text: str, base: Rig | None = None) -> Rig:
+    """A rig from TOML text (``to_toml`` format): the named rig with its values set."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParameterError(f"config is not valid TOML: {e}") from None
+    name = data.pop("rig", None)
+    rig = base if base is not None and name in (None, base.name) else builtin_rig(name or "cwru")
+
+    def walk(node, prefix):
+        for k, v in node.items():
+            p = f"{prefix}.{k}" if prefix else k
+            if isinstance(v, dict):
+                yield from walk(v, p)
+            else:
+                yield p, v
+
+    for path, value in walk(data, ""):
+        rig = set_path(rig, path, value)
+    return rig
+
+
+def with_fault(rig: Rig, block: str, fault: LocalizedFault) -> Rig:
+    """A copy of ``rig`` whose bearing ``block`` carries ``fault``."""
+    if block not in rig.blocks:
+        raise ParameterError(f"no bearing block {block!r}; blocks: {', '.join(rig.blocks)}")
+    return eqx.tree_at(lambda r: r.blocks[block].fault, rig, fault)
+
+
+def to_dict(tree) -> dict:
+    """The parameter tree as nested plain-Python dicts (JSON-serialisable)."""
+    out: dict = {}
+    for path, value in flatten(tree):
+        node = out
+        *heads, last = path.split(".")
+        for h in heads:
+            node = node.setdefault(h, {})
+        arr = np.asarray(value)
+        node[last] = arr.tolist() if arr.ndim else arr.item()
+    return out

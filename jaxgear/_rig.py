@@ -1,0 +1,172 @@
+"""Rig assembly: the DOF table and M, K, C from a rig's components, and its forces.
+
+A `Rig` is an equinox pytree: structure (which components, DOF names, sensor) is
+static, every number is a runtime array. `layout` and `assemble` turn the component
+graph into a DOF table and matrices; `forces` adds the nonlinear bearing contacts.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._components import Dof, PedestalBlock, PointMass, Spring
+from ._contact import ball_angles, bearing_force
+from ._errors import ParameterError
+from ._faults import contact_loss, validate_fault
+from ._geometry import check_value, validate_geometry
+from ._kinematics import cage_ratio, spin_ratio
+from ._slip import SlipPattern, slip_angles
+
+
+def _arr(x):
+    return jnp.asarray(x, dtype=float)
+
+
+class Operating(eqx.Module):
+    """Operating point.
+
+    Attributes:
+        shaft_hz: reference shaft speed [Hz].
+        gravity: gravitational acceleration along -y [m/s^2].
+        cage_angle0: cage angle phi_0 at t = 0 [rad] (eq 4).
+    """
+
+    shaft_hz: Float[Array, ""] = eqx.field(converter=_arr)
+    gravity: Float[Array, ""] = eqx.field(converter=_arr, default=9.81)
+    cage_angle0: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
+
+
+class Rig(eqx.Module):
+    """A rig: bearing-pedestal blocks, extra masses, linear links, operating point.
+
+    Attributes:
+        name: rig name (static).
+        blocks: bearing-pedestal blocks by name.
+        masses: extra DOFs by name (e.g. torsional inertias).
+        links: linear spring-dampers between any DOFs, by name.
+        operating: `Operating`.
+        sensor: DOF whose acceleration is the primary output (static).
+    """
+
+    name: str = eqx.field(static=True)
+    blocks: dict[str, PedestalBlock]
+    masses: dict[str, PointMass]
+    links: dict[str, Spring]
+    operating: Operating
+    sensor: str = eqx.field(static=True)
+
+
+def dof_table(rig: Rig) -> list[Dof]:
+    """The rig's DOFs in state order: blocks, then extra masses."""
+    dofs = [d for name, b in rig.blocks.items() for d in b.dofs(name)]
+    dofs += [m.dof for m in rig.masses.values()]
+    return dofs
+
+
+def dof_index(rig: Rig) -> dict[str, int]:
+    return {d.name: i for i, d in enumerate(dof_table(rig))}
+
+
+def all_springs(rig: Rig) -> list[Spring]:
+    springs = [s for name, b in rig.blocks.items() for s in b.springs(name)]
+    return springs + list(rig.links.values())
+
+
+class LinearSystem(eqx.Module):
+    """Assembled linear part: M (diagonal), K, C and constant forces."""
+
+    mass: Float[Array, " dof"]
+    k: Float[Array, "dof dof"]
+    c: Float[Array, "dof dof"]
+    f_static: Float[Array, " dof"]
+
+
+def assemble(rig: Rig) -> LinearSystem:
+    """Mass vector, K and C matrices and constant loads (gravity included)."""
+    table, index = dof_table(rig), dof_index(rig)
+    n = len(table)
+    mass = jnp.stack(
+        [jnp.asarray(m, dtype=float) for b in rig.blocks.values() for m in b.masses()]
+        + [m.mass for m in rig.masses.values()]
+    )
+    load = jnp.stack(
+        [jnp.asarray(f, dtype=float) for b in rig.blocks.values() for f in b.loads()]
+        + [m.load for m in rig.masses.values()]
+    )
+    vertical = jnp.array([d.vertical for d in table], dtype=float)
+    k = jnp.zeros((n, n))
+    c = jnp.zeros((n, n))
+    for s in all_springs(rig):
+        # element matrix [[1, -1], [-1, 1]] between a and b (b = ground: [[1]])
+        ia = index[s.a]
+        k = k.at[ia, ia].add(s.k)
+        c = c.at[ia, ia].add(s.c)
+        if s.b is not None:
+            ib = index[s.b]
+            k = k.at[ib, ib].add(s.k).at[ia, ib].add(-s.k).at[ib, ia].add(-s.k)
+            c = c.at[ib, ib].add(s.c).at[ia, ib].add(-s.c).at[ib, ia].add(-s.c)
+    f_static = load - mass * vertical * rig.operating.gravity
+    return LinearSystem(mass=mass, k=k, c=c, f_static=f_static)
+
+
+def bearing_forces(rig: Rig, t, q, slips: dict[str, SlipPattern], index=None):
+    """Nonlinear ball-contact forces on every DOF at time t [N], shape (dof,)."""
+    index = dof_index(rig) if index is None else index
+    f = jnp.zeros_like(q)
+    w0 = 2.0 * jnp.pi * rig.operating.shaft_hz
+    for name, b in rig.blocks.items():
+        g = b.geometry
+        ws = w0 * b.speed_ratio
+        cage = cage_ratio(g) * ws * t + rig.operating.cage_angle0
+        phi, cos_phi, sin_phi = ball_angles(
+            g, cage, slip_angles(slips[name], b.slip_fraction, cage)
+        )
+        loss = contact_loss(b.fault, g, phi, ws * t, spin_ratio(g) * ws * t)
+        isx, isy = index[f"{name}.shaft_x"], index[f"{name}.shaft_y"]
+        ipx, ipy = index[f"{name}.ped_x"], index[f"{name}.ped_y"]
+        dx, dy = q[isx] - q[ipx], q[isy] - q[ipy]
+        fx, fy = bearing_force(g, dx, dy, cos_phi, sin_phi, loss, b.sharpness)
+        f = f.at[ipx].add(fx).at[ipy].add(fy).at[isx].add(-fx).at[isy].add(-fy)
+    return f
+
+
+def validate_rig(rig: Rig) -> None:
+    """Check every concrete parameter; raises `ParameterError` naming it."""
+    names = [d.name for d in dof_table(rig)]
+    if len(set(names)) != len(names):
+        raise ParameterError("duplicate DOF names in rig")
+    if rig.sensor not in names:
+        raise ParameterError(f"sensor {rig.sensor!r} is not a DOF of rig {rig.name!r}")
+    check_value("operating.shaft_hz", rig.operating.shaft_hz, positive=True)
+    check_value("operating.gravity", rig.operating.gravity)
+    for name, b in rig.blocks.items():
+        validate_geometry(b.geometry)
+        validate_fault(b.fault, b.geometry, f"blocks.{name}.fault")
+        for field in ("shaft_mass", "ped_mass", "res_mass", "sharpness", "res_k"):
+            check_value(f"blocks.{name}.{field}", getattr(b, field), positive=True)
+        for field in ("ped_kx", "ped_ky", "ped_cx", "ped_cy", "res_c", "bear_c"):
+            check_value(f"blocks.{name}.{field}", getattr(b, field), nonneg=True)
+        check_value(f"blocks.{name}.slip_fraction", b.slip_fraction, nonneg=True)
+        check_value(f"blocks.{name}.speed_ratio", b.speed_ratio, positive=True)
+    for name, m in rig.masses.items():
+        check_value(f"masses.{name}.mass", m.mass, positive=True)
+    for name, s in rig.links.items():
+        if s.a not in names or (s.b is not None and s.b not in names):
+            raise ParameterError(f"links.{name} joins unknown DOFs {s.a!r}, {s.b!r}")
+        check_value(f"links.{name}.k", s.k, nonneg=True)
+        check_value(f"links.{name}.c", s.c, nonneg=True)
+
+
+def resonance_hz(block: PedestalBlock):
+    """Natural frequency of a block's sprung mass on a rigid pedestal [Hz]."""
+    return jnp.sqrt(block.res_k / block.res_mass) / (2.0 * jnp.pi)
+
+
+def sensor_block(rig: Rig) -> str:
+    """Name of the bearing block that carries the sensor."""
+    name = rig.sensor.split(".")[0]
+    if name not in rig.blocks:
+        raise ParameterError(f"sensor {rig.sensor!r} is not on a bearing block")
+    return name

@@ -1,0 +1,57 @@
+"""Random ball slip that varies smoothly in time (seed eq 4).
+
+Eq (4) jitters each ball position by ``(0.5 - rand) * phi_slip``. Re-drawing that
+jitter at discrete instants moves the balls in jumps, and a jump in a loaded ball's
+position is an impulse that a healthy bearing does not make. Here the same uniform
+jitter is drawn at knots every half cage revolution and interpolated with a C1
+Catmull-Rom spline in the cage angle, so successive passes of a ball over a fault
+land at independent offsets while every ball moves smoothly. The knot sequence is
+periodic with `N_KNOTS` knots (``N_KNOTS / 2`` cage revolutions), which keeps its
+shape static whatever the duration; the pattern repeats after that many
+revolutions (64, i.e. 16 s at the UNSW rig's 4 Hz cage speed).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+N_KNOTS = 128
+KNOTS_PER_REV = 2
+
+
+class SlipPattern(eqx.Module):
+    """Uniform jitter in [-0.5, 0.5) at each knot of each ball (eq 4's 0.5 - rand)."""
+
+    knots: Float[Array, "knots balls"]
+
+
+def draw_slip(key, n_balls: int) -> SlipPattern:
+    """Draw a slip pattern; the same key gives the same pattern, bit for bit."""
+    return SlipPattern(knots=jax.random.uniform(key, (N_KNOTS, n_balls)) - 0.5)
+
+
+def slip_angles(pattern: SlipPattern, fraction, cage_angle) -> Float[Array, " balls"]:
+    """Slip of each ball [rad] at cage angle ``cage_angle`` [rad].
+
+    Args:
+        fraction: phi_slip of eq (4) as a fraction of the ball spacing (1-2 % [A]).
+    """
+    n_knots, n = pattern.knots.shape
+    u = cage_angle * (KNOTS_PER_REV / (2.0 * jnp.pi))
+    k = jnp.floor(u)
+    s = u - k  # position between knots, in [0, 1)
+    k = jnp.mod(k.astype(int), n_knots)
+    # knots k-1 .. k+2 from the periodic sequence, as one contiguous slice
+    padded = jnp.concatenate([pattern.knots[-1:], pattern.knots, pattern.knots[:2]])
+    p = jax.lax.dynamic_slice_in_dim(padded, k, 4)
+    # Catmull-Rom: C1, passes through the knots
+    value = 0.5 * (
+        2.0 * p[1]
+        + (p[2] - p[0]) * s
+        + (2.0 * p[0] - 5.0 * p[1] + 4.0 * p[2] - p[3]) * s**2
+        + (3.0 * p[1] - p[0] - 3.0 * p[2] + p[3]) * s**3
+    )
+    return fraction * (2.0 * jnp.pi / n) * value

@@ -1,0 +1,96 @@
+"""Spectra in JAX: Welch PSD, FFT band-pass, squared envelope spectrum, line levels.
+
+Usable under jit and vmap (sizes are static). Conventions follow scipy.signal:
+one-sided PSD density [unit^2/Hz] with a Hann window.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+
+def welch_psd(
+    x: Float[Array, " n"], fs: float, nperseg: int = 4096, overlap: float = 0.5
+) -> tuple[np.ndarray, Float[Array, " f"]]:
+    """One-sided Welch PSD with a periodic Hann window and mean detrending per segment.
+
+    Matches ``scipy.signal.welch(x, fs, nperseg=nperseg, noverlap=int(overlap*nperseg))``.
+
+    Returns:
+        (frequencies [Hz], PSD [unit^2/Hz]).
+    """
+    x = jnp.asarray(x)
+    nperseg = min(int(nperseg), x.shape[-1])
+    step = nperseg - int(overlap * nperseg)
+    n_seg = 1 + (x.shape[-1] - nperseg) // step
+    idx = np.arange(n_seg)[:, None] * step + np.arange(nperseg)[None, :]
+    win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(nperseg) / nperseg)
+    seg = x[..., idx]
+    seg = seg - jnp.mean(seg, axis=-1, keepdims=True)
+    spec = jnp.abs(jnp.fft.rfft(seg * win, axis=-1)) ** 2 / (fs * np.sum(win**2))
+    spec = spec.at[..., 1:].multiply(2.0)
+    if nperseg % 2 == 0:
+        spec = spec.at[..., -1].multiply(0.5)  # the Nyquist bin is not doubled
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), jnp.mean(spec, axis=-2)
+
+
+def analytic_band(x: Float[Array, " n"], fs: float, band: tuple[float, float]):
+    """Analytic signal of x restricted to ``band`` = (low, high) [Hz] (FFT domain)."""
+    n = x.shape[-1]
+    f = np.fft.fftfreq(n, 1.0 / fs)
+    keep = (f >= band[0]) & (f <= band[1])  # positive frequencies only: analytic
+    spec = jnp.fft.fft(x, axis=-1) * (2.0 * keep)
+    return jnp.fft.ifft(spec, axis=-1)
+
+
+def bandpass(x: Float[Array, " n"], fs: float, band: tuple[float, float]):
+    """Real band-pass filtered signal (ideal FFT-domain filter)."""
+    return jnp.real(analytic_band(x, fs, band))
+
+
+def squared_envelope_spectrum(
+    x: Float[Array, " n"], fs: float, band: tuple[float, float] | None = None
+) -> tuple[np.ndarray, Float[Array, " f"]]:
+    """Squared envelope spectrum |DFT(|x_a|^2 - mean)| / N of the band-passed signal.
+
+    Args:
+        band: (low, high) [Hz]; default the whole spectrum above 0 Hz.
+
+    Returns:
+        (frequencies [Hz], SES magnitude [unit^2]).
+    """
+    band = (1e-9, fs / 2) if band is None else band
+    env2 = jnp.abs(analytic_band(jnp.asarray(x), fs, band)) ** 2
+    env2 = env2 - jnp.mean(env2, axis=-1, keepdims=True)
+    n = env2.shape[-1]
+    return np.fft.rfftfreq(n, 1.0 / fs), jnp.abs(jnp.fft.rfft(env2, axis=-1)) / n
+
+
+def line_db(
+    freqs: np.ndarray,
+    spectrum,
+    f0: float,
+    *,
+    tol_bins: int = 1,
+    median_hz: float | None = None,
+) -> tuple[float, float]:
+    """Level of a spectral line above the local median [dB], and where it peaks.
+
+    The peak is the largest bin within ``tol_bins`` of ``f0``; the median is taken
+    over ``f0 +- median_hz`` (default: +-max(10 Hz, 0.5 f0)), excluding those bins.
+
+    Returns:
+        (dB above local median, frequency of the peak [Hz]).
+    """
+    s = np.asarray(spectrum)
+    df = freqs[1] - freqs[0]
+    k0 = int(round(f0 / df))
+    lo, hi = max(k0 - tol_bins, 1), min(k0 + tol_bins, len(s) - 1)
+    k = lo + int(np.argmax(s[lo : hi + 1]))
+    half = max(10.0, 0.5 * f0) if median_hz is None else median_hz
+    win = (np.abs(freqs - f0) <= half) & (np.abs(np.arange(len(s)) - k0) > tol_bins)
+    win[0] = False
+    med = np.median(s[win])
+    return float(20.0 * np.log10(s[k] / med)), float(freqs[k])

@@ -1,0 +1,180 @@
+"""The ``jaxgear`` command line: simulate, params, dofs.
+
+User errors exit with status 2 and one line on stderr, never a traceback. All work
+runs inside ``jax.enable_x64(True)`` (float64 is the default precision) without
+changing JAX's global configuration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+EPILOG = "Units are SI unless an option says otherwise. Exit status 2: bad input."
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxgear", description=__doc__.splitlines()[0], epilog=EPILOG)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("simulate", help="simulate a rig and write the sensor signal")
+    s.add_argument("--rig", default="cwru", help="built-in rig: cwru (default) or mfpt")
+    s.add_argument("--config", help="TOML parameter file (as printed by 'jaxgear params')")
+    s.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="PATH=VALUE",
+        help="override one parameter, e.g. blocks.de.geometry.kb=9e9 (repeatable)",
+    )
+    s.add_argument(
+        "--fault",
+        default="ball",
+        choices=["none", "outer", "inner", "ball"],
+        help="localized fault on the sensor's bearing (default: ball, the paper's case)",
+    )
+    s.add_argument(
+        "--fault-width-mm",
+        type=float,
+        default=None,
+        help="fault slot width 2x [mm] (default: the rig's, 0.1778 mm = 0.007 in)",
+    )
+    s.add_argument("--bearing", help="catalogue bearing for the sensor's block (e.g. skf6205)")
+    s.add_argument("--duration", type=float, default=1.0, help="recorded duration [s] (1.0)")
+    s.add_argument("--fs", type=float, default=48000.0, help="output sample rate [Hz] (48000)")
+    s.add_argument("--dt", type=float, default=None, help="largest integration step [s]")
+    s.add_argument("--shaft-hz", type=float, default=None, help="shaft speed [Hz]")
+    s.add_argument("--seed", type=int, default=0, help="slip seed (0); noise uses seed+1")
+    s.add_argument("--noise", type=float, default=0.0, help="white noise std [m/s^2] (0)")
+    s.add_argument("--out", default="jaxgear_signal.npz", help="output .npz (jaxgear_signal.npz)")
+    s.add_argument(
+        "--plot", default=None, help="figure path (default: --out with .png); 'none' for no figure"
+    )
+
+    q = sub.add_parser("params", help="print a rig's parameters as TOML")
+    q.add_argument("--rig", default="cwru")
+    q.add_argument("--fittable", action="store_true", help="only the identifiable parameters")
+
+    d = sub.add_parser("dofs", help="print a rig's DOF table")
+    d.add_argument("--rig", default="cwru")
+    return p
+
+
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _build_rig(a):
+    import jaxgear as jg
+    from jaxgear._params import load_config, parse_assignment, set_path
+    from jaxgear._rig import sensor_block
+
+    if a.config:
+        try:
+            with open(a.config, encoding="utf-8") as fh:
+                text = fh.read()
+        except OSError as e:
+            raise jg.ParameterError(f"cannot read --config {a.config}: {e.strerror}") from None
+        rig = load_config(text, jg.rig(a.rig) if a.rig else None)
+    else:
+        rig = jg.rig(a.rig)
+    block = sensor_block(rig)
+    if a.bearing:
+        rig = set_path(rig, f"blocks.{block}.geometry", jg.bearing(a.bearing))
+    if a.shaft_hz is not None:
+        rig = set_path(rig, "operating.shaft_hz", a.shaft_hz)
+    if a.fault != "none" or a.fault_width_mm is not None:
+        width = jg.DEFAULT_FAULT_WIDTH.get(rig.name, 0.1778e-3)
+        width = a.fault_width_mm * 1e-3 if a.fault_width_mm is not None else width
+        rig = jg.with_fault(rig, block, jg.fault(a.fault, width))
+    for text in a.set:
+        rig = set_path(rig, *parse_assignment(text))
+    return rig, block
+
+
+def _simulate(a) -> None:
+    import numpy as np
+
+    import jaxgear as jg
+    from jaxgear._params import to_dict
+    from jaxgear._plot import plot_signal
+    from jaxgear._rig import resonance_hz
+
+    if not a.out.endswith(".npz"):
+        raise jg.ParameterError(f"--out must end in .npz, got {a.out!r}")
+    rig, block = _build_rig(a)
+    kw = {} if a.dt is None else {"dt": a.dt}
+    _say(
+        f"jaxgear: simulating {a.duration:g} s of rig {rig.name!r} "
+        f"({a.fault} fault) at fs={a.fs:g} Hz; the first run compiles (about a minute)"
+    )
+    t0 = time.perf_counter()
+    sig = jg.simulate(rig, duration=a.duration, fs=a.fs, seed=a.seed, noise_std=a.noise, **kw)
+    _say(f"jaxgear: done in {time.perf_counter() - t0:.1f} s (compile + run)")
+    geometry = rig.blocks[block].geometry
+    speed = float(rig.operating.shaft_hz * rig.blocks[block].speed_ratio)
+    freqs = jg.fault_frequencies(geometry, speed)
+    meta = {
+        **sig.meta,
+        "jaxgear_version": jg.__version__,
+        "fault": {"type": a.fault, "block": block, **to_dict(rig.blocks[block].fault)},
+        "fault_frequencies_hz": freqs.as_dict(),
+        "params": to_dict(rig),
+    }
+    tmp = a.out[: -len(".npz")] + ".partial.npz"
+    np.savez(tmp, accel=sig.accel, fs=np.float64(sig.fs), meta=json.dumps(meta))
+    os.replace(tmp, a.out)  # never leave a half-written file under the final name
+    _say(f"jaxgear: wrote {a.out} ({sig.accel.size} samples)")
+    plot = a.out[: -len(".npz")] + ".png" if a.plot is None else a.plot
+    if plot.lower() != "none":
+        fr = float(resonance_hz(rig.blocks[block]))
+        band = (max(0.6 * fr, 1.0), min(1.4 * fr, 0.45 * a.fs))
+        plot_signal(
+            sig.accel,
+            sig.fs,
+            freqs,
+            band,
+            plot,
+            title=f"{rig.name}: {a.fault} fault, shaft {speed:.2f} Hz",
+        )
+        _say(f"jaxgear: wrote {plot}")
+
+
+def _params(a) -> None:
+    import jaxgear as jg
+    from jaxgear._params import FITTABLE
+
+    print(jg.to_toml(jg.rig(a.rig), only=FITTABLE if a.fittable else None), end="")
+
+
+def _dofs(a) -> None:
+    import jaxgear as jg
+
+    table = jg.dof_table(jg.rig(a.rig))
+    width = max(len(d.name) for d in table)
+    print(f"{'index':>5}  {'name':<{width}}  unit  meaning")
+    for i, d in enumerate(table):
+        print(f"{i:>5}  {d.name:<{width}}  {d.unit:<4}  {d.meaning}")
+    print(f"total: {len(table)} DOFs")
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    import jax
+
+    from jaxgear import JaxgearError
+
+    try:
+        with jax.enable_x64(True):
+            {"simulate": _simulate, "params": _params, "dofs": _dofs}[args.command](args)
+    except JaxgearError as e:
+        print(f"jaxgear: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
