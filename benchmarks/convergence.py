@@ -41,10 +41,9 @@ def main():
     dts = [float(v) for v in a.dts.split(",")]
     base = jg.rig(a.rig)
     sensor_block = base.sensor.split(".")[0]
-    width = jg.DEFAULT_FAULT_WIDTH[a.rig]
     out = {"rig": a.rig, "duration_s": a.duration, "fs": a.fs, "cases": {}}
     for kind in ("outer", "inner", "ball"):
-        r = jg.with_fault(base, sensor_block, jg.fault(kind, width))
+        r = jg.with_fault(base, sensor_block, jg.fault(kind, jg.DEFAULT_FAULT_WIDTH[kind]))
         runs = []
         for dt in dts:
             plan, dt_used = make_plan(a.duration, a.fs, dt=dt, channels=(r.sensor,))

@@ -130,8 +130,9 @@ PROVENANCE = {
 
 RIGS = {"cwru": cwru_rig, "mfpt": mfpt_rig}
 
-# default fault width per rig [m]: CWRU's 0.007 in EDM faults; MFPT: same size [A]
-DEFAULT_FAULT_WIDTH = {"cwru": 0.007 * 25.4e-3, "mfpt": 0.007 * 25.4e-3}
+#: Default slot width 2x [m] by fault kind: race faults take CWRU's 0.007 in EDM size;
+#: the rolling-element fault takes the seed's 0.5 mm notch (s5), the paper's case.
+DEFAULT_FAULT_WIDTH = {"outer": 0.007 * 25.4e-3, "inner": 0.007 * 25.4e-3, "ball": 0.5e-3}
 
 
 def rig(name: str = "cwru") -> Rig:

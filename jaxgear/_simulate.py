@@ -28,6 +28,8 @@ from ._solver import RK4
 DEFAULT_DT = 2.0e-6
 #: Default settling time discarded before recording [s].
 DEFAULT_SETTLE = 0.02
+#: Half-length of the anti-alias FIR in output samples.
+FIR_HALF = 32
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,8 +42,13 @@ class Plan:
     channels: tuple[str, ...]  # DOFs whose acceleration is saved
 
     @property
+    def n_pad(self) -> int:
+        """Steps of FIR half-length simulated beyond each end of the record."""
+        return 0 if self.n_sub == 1 else FIR_HALF * self.n_sub
+
+    @property
     def n_steps(self) -> int:
-        return self.n_settle + self.n_sub * self.n_out
+        return self.n_settle + self.n_sub * self.n_out + self.n_pad
 
 
 def make_plan(
@@ -72,7 +79,9 @@ def make_plan(
     if n_out < 2:
         raise ParameterError(f"duration={duration} s gives fewer than 2 samples at fs={fs} Hz")
     dt_used = 1.0 / (fs * n_sub)
-    return Plan(int(round(settle / dt_used)), n_sub, n_out, tuple(channels)), dt_used
+    # the filter needs FIR_HALF samples before the record: settling covers them
+    n_settle = max(int(round(settle / dt_used)), FIR_HALF * n_sub if n_sub > 1 else 1)
+    return Plan(n_settle, n_sub, n_out, tuple(channels)), dt_used
 
 
 def vector_field(t, y, args):
@@ -126,7 +135,7 @@ def static_equilibrium(rig: Rig, slips, lin: LinearSystem | None = None):
 
 def _lowpass_taps(n_sub: int) -> np.ndarray:
     """Blackman-windowed sinc, -6 dB at 0.45 of the output rate, unit DC gain."""
-    n = 64 * n_sub + 1
+    n = 2 * FIR_HALF * n_sub + 1
     m = np.arange(n) - (n - 1) / 2
     fc = 0.45 / n_sub  # cycles per integration step
     h = 2 * fc * np.sinc(2 * fc * m) * np.blackman(n)
@@ -134,10 +143,12 @@ def _lowpass_taps(n_sub: int) -> np.ndarray:
 
 
 def _decimate(x: Float[Array, " n"], n_sub: int) -> Float[Array, " m"]:
+    """Low-pass and keep every n_sub-th sample; x carries the FIR half-length of
+    extra samples at both ends, so no output sample sees the record's edge."""
     if n_sub == 1:
         return x
     h = jnp.asarray(_lowpass_taps(n_sub))
-    return jax.scipy.signal.fftconvolve(x, h, mode="same")[::n_sub]
+    return jax.scipy.signal.fftconvolve(x, h, mode="valid")[::n_sub]
 
 
 def trajectory(rig: Rig, slip_key, dt, plan: Plan):
@@ -174,7 +185,7 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan):
             return f / lin.mass[sel]
         return vector_field(t, y, args)[1][sel]
 
-    ts = dt * jnp.arange(plan.n_steps + 1)
+    ts = dt * jnp.arange(plan.n_steps + 1, dtype=float)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field),
         RK4(),
@@ -188,7 +199,8 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan):
         max_steps=plan.n_steps,
         throw=False,
     )
-    acc = sol.ys[plan.n_settle :]
+    # saved values are at step ends: row i is t = (i + 1) dt
+    acc = sol.ys[plan.n_settle - plan.n_pad - 1 : plan.n_steps - 1]
     out = jax.vmap(lambda x: _decimate(x, plan.n_sub), in_axes=1, out_axes=1)(acc)
     ok = eq_ok & (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(out))
     return out, ok

@@ -37,12 +37,18 @@ def welch_psd(
 
 
 def analytic_band(x: Float[Array, " n"], fs: float, band: tuple[float, float]):
-    """Analytic signal of x restricted to ``band`` = (low, high) [Hz] (FFT domain)."""
+    """Analytic signal of x restricted to ``band`` = (low, high) [Hz] (FFT domain).
+
+    The record is extended by its mirror image before the FFT, so the circular
+    filter sees no jump where the end meets the start (a jump is broadband and
+    would flood a quiet band with edge artefacts).
+    """
     n = x.shape[-1]
-    f = np.fft.fftfreq(n, 1.0 / fs)
+    ext = jnp.concatenate([x, jnp.flip(x, axis=-1)], axis=-1)
+    f = np.fft.fftfreq(2 * n, 1.0 / fs)
     keep = (f >= band[0]) & (f <= band[1])  # positive frequencies only: analytic
-    spec = jnp.fft.fft(x, axis=-1) * (2.0 * keep)
-    return jnp.fft.ifft(spec, axis=-1)
+    spec = jnp.fft.fft(ext, axis=-1) * jnp.asarray(2.0 * keep, dtype=complex)
+    return jnp.fft.ifft(spec, axis=-1)[..., :n]
 
 
 def bandpass(x: Float[Array, " n"], fs: float, band: tuple[float, float]):

@@ -87,7 +87,7 @@ def _build_rig(a):
     if a.shaft_hz is not None:
         rig = set_path(rig, "operating.shaft_hz", a.shaft_hz)
     if a.fault != "none" or a.fault_width_mm is not None:
-        width = jg.DEFAULT_FAULT_WIDTH.get(rig.name, 0.1778e-3)
+        width = jg.DEFAULT_FAULT_WIDTH.get(a.fault, 0.0)
         width = a.fault_width_mm * 1e-3 if a.fault_width_mm is not None else width
         rig = jg.with_fault(rig, block, jg.fault(a.fault, width))
     for text in a.set:
