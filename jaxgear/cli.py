@@ -102,11 +102,13 @@ def _simulate(a) -> None:
     from jaxgear._params import to_dict
     from jaxgear._plot import plot_signal
     from jaxgear._rig import resonance_hz
+    from jaxgear._simulate import make_plan
 
     if not a.out.endswith(".npz"):
         raise jg.ParameterError(f"--out must end in .npz, got {a.out!r}")
     rig, block = _build_rig(a)
     kw = {} if a.dt is None else {"dt": a.dt}
+    make_plan(a.duration, a.fs, channels=(rig.sensor,), **kw)  # bad sizes fail here, early
     _say(
         f"jaxgear: simulating {a.duration:g} s of rig {rig.name!r} "
         f"({a.fault} fault) at fs={a.fs:g} Hz; the first run compiles (about a minute)"

@@ -1,0 +1,125 @@
+"""The command-line contract: outputs, parameter round trip, one-line user errors."""
+
+import json
+import pathlib
+import re
+
+import numpy as np
+import pytest
+
+import jaxgear as jg
+from jaxgear.cli import main
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+SHORT = ["--duration", "0.05", "--fs", "12000"]  # one compiled program for all CLI runs
+
+
+def test_simulate_writes_signal_meta_and_figure(tmp_path):
+    out = tmp_path / "sig.npz"
+    assert main(["simulate", *SHORT, "--fault", "inner", "--seed", "5", "--out", str(out)]) == 0
+    with np.load(out) as z:
+        accel, fs, meta = z["accel"], float(z["fs"]), json.loads(str(z["meta"]))
+    assert accel.ndim == 1 and accel.size == 600 and np.all(np.isfinite(accel))
+    assert fs == 12000.0
+    assert meta["seed"] == 5 and meta["fault"]["type"] == "inner"
+    assert meta["params"]["blocks"]["de"]["fault"]["kind"] == [2]
+    assert meta["jaxgear_version"] == jg.__version__
+    assert meta["fault_frequencies_hz"]["bpfi"] == pytest.approx(162.19, abs=0.01)
+    assert (tmp_path / "sig.png").stat().st_size > 10_000
+
+
+def test_params_round_trip_through_config(tmp_path, capsys):
+    assert main(["params", "--rig", "cwru"]) == 0
+    text = capsys.readouterr().out
+    assert "[A]" in text and "[S]" in text and "[D]" in text
+    # every value line carries a unit and a provenance comment
+    for line in text.splitlines():
+        if "=" in line and not line.startswith(("#", "rig")):
+            assert re.search(r"#\s*\S+.*;\s*\S", line), line
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(text.replace("res_mass = 0.5", "res_mass = 0.25", 1))
+    rig = jg._params.load_config(cfg.read_text())
+    assert float(rig.blocks["de"].res_mass) == 0.25
+    base = jg.rig("cwru")
+    assert float(rig.blocks["de"].geometry.kb) == float(base.blocks["de"].geometry.kb)
+    out = tmp_path / "s.npz"
+    assert (
+        main(
+            [
+                "simulate",
+                *SHORT,
+                "--config",
+                str(cfg),
+                "--fault",
+                "none",
+                "--set",
+                "blocks.de.res_c=100.0",
+                "--out",
+                str(out),
+                "--plot",
+                "none",
+            ]
+        )
+        == 0
+    )
+    meta = json.loads(str(np.load(out)["meta"]))
+    assert meta["params"]["blocks"]["de"]["res_mass"] == 0.25
+    assert meta["params"]["blocks"]["de"]["res_c"] == 100.0
+    assert not (tmp_path / "s.png").exists()
+
+
+def test_params_fittable_lists_only_fittable(capsys):
+    assert main(["params", "--rig", "mfpt", "--fittable"]) == 0
+    fields = {
+        ln.split("=")[0].strip()
+        for ln in capsys.readouterr().out.splitlines()
+        if "=" in ln and not ln.startswith(("#", "rig"))
+    }
+    assert fields == set(jg._params.FITTABLE)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["simulate", "--duration", "-1"], "duration"),
+        (["simulate", "--set", "foo"], "PATH=VALUE"),
+        (["simulate", "--set", "blocks.de.kbb=1"], "unknown parameter path"),
+        (["simulate", "--set", "blocks.de.res_k=abc"], "cannot parse value"),
+        (["simulate", "--set", 'blocks.de.res_k="abc"'], "expected a number"),
+        (["simulate", "--fs", "1e6"], "above the integration rate"),
+        (["simulate", "--rig", "unsw"], "not implemented yet"),
+        (["simulate", "--rig", "nope"], "unknown rig"),
+        (["simulate", "--bearing", "nope"], "unknown bearing"),
+        (["simulate", "--fault-width-mm", "20"], "narrower than the ball"),
+        (["simulate", "--config", "/nonexistent.toml"], "cannot read"),
+        (["simulate", "--out", "x.txt"], "must end in .npz"),
+    ],
+)
+def test_user_errors_are_one_line_and_write_nothing(argv, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("jaxgear: error:") and message in err[-1]
+    assert "Traceback" not in "\n".join(err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unknown_fault_is_rejected_by_argparse(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "--fault", "cage"])
+    assert e.value.code == 2
+
+
+def test_dofs_table():
+    assert main(["dofs", "--rig", "cwru"]) == 0
+
+
+def test_readme_commands_and_ci():
+    readme = (REPO / "README.md").read_text().splitlines()
+    fence = readme.index("```bash")
+    run_cmd, test_cmd = readme[fence + 1], readme[fence + 2]
+    assert readme[fence + 3] == "```"
+    assert run_cmd.startswith("pip install") and "jaxgear simulate" in run_cmd
+    assert "pytest" in test_cmd
+    ci = (REPO / ".ci" / "run").read_text().splitlines()
+    assert test_cmd in ci  # CI runs the README's test command exactly as written
