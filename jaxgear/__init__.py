@@ -36,6 +36,7 @@ from ._rigs import DEFAULT_FAULT_WIDTH as DEFAULT_FAULT_WIDTH
 from ._rigs import rig as rig
 from ._simulate import DEFAULT_DT as DEFAULT_DT
 from ._simulate import Signal as Signal
+from ._simulate import load_zone_angle as load_zone_angle
 from ._simulate import simulate as simulate
 from ._simulate import static_equilibrium as static_equilibrium
 from ._spectra import line_db as line_db

@@ -70,7 +70,7 @@ def fault(
     depth: float = 0.5e-3,
     angle: float | None = None,
     ball: int = 0,
-    edge: float = 0.5,
+    edge: float = 0.2,
     equal_depths: bool = False,
 ) -> LocalizedFault:
     """Build one localized fault.

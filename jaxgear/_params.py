@@ -19,6 +19,7 @@ import numpy as np
 from ._errors import ParameterError
 from ._faults import LocalizedFault
 from ._geometry import PROVENANCE as GEOMETRY_PROVENANCE
+from ._mesh import GearMesh
 from ._rig import Rig
 from ._rigs import PROVENANCE
 from ._rigs import rig as builtin_rig
@@ -61,19 +62,42 @@ UNITS = {
     "shaft_hz": "Hz",
     "gravity": "m/s^2",
     "cage_angle0": "rad",
+    "load_torque": "N m",
+    "damping": "N s/m",
+    "ste_amplitude": "m (static transmission error at the mesh frequency)",
+    "fault_tooth": "pinion tooth index",
+    "spall_depth": "m (tooth profile deviation)",
+    "spall_start": "fraction of the path of contact",
+    "spall_end": "fraction of the path of contact",
+    "crack_ratio": "fraction of the tooth pair stiffness lost",
 }
 
 #: Fields that parameter identification may train (issue: identification).
 FITTABLE = ("ped_kx", "ped_ky", "ped_cx", "ped_cy", "res_k", "res_c", "bear_c")
 
-_SKIP = {"name", "a", "b", "dof", "sensor"}  # topology and labels: not settable
+_SKIP = {"name", "a", "b", "dof", "sensor", "table", "torque_dofs"}  # topology, derived data
+# gear geometry fixes the tabulated mesh stiffness: changing it means a new rig
+_GEAR_STATIC = {
+    "z1",
+    "z2",
+    "module",
+    "pressure_angle",
+    "width",
+    "pinion_rot",
+    "gear_rot",
+    "pinion_y",
+    "gear_y",
+}
 
 
 def _children(node):
     if isinstance(node, dict):
         return list(node.items())
     if isinstance(node, eqx.Module):
-        return [(f.name, getattr(node, f.name)) for f in dataclasses.fields(node)]
+        skip = _GEAR_STATIC if isinstance(node, GearMesh) else set()
+        return [
+            (f.name, getattr(node, f.name)) for f in dataclasses.fields(node) if f.name not in skip
+        ]
     return None
 
 
@@ -165,12 +189,25 @@ def parse_assignment(text: str) -> tuple[str, object]:
 def provenance(rig: Rig, path: str) -> str:
     field = path.rsplit(".", 1)[-1]
     table = PROVENANCE.get(rig.name, {})
+    if rig.name == "unsw":
+        from ._unsw import unsw_provenance
+
+        table = unsw_provenance()
     if path in table:
         return table[path]
     if ".geometry." in path:
         return GEOMETRY_PROVENANCE.get(field, "[A]")
     if ".fault." in path:
         return "user fault specification (default: healthy)"
+    if path.startswith("meshes.") and field in (
+        "spall_depth",
+        "crack_ratio",
+        "fault_tooth",
+        "spall_start",
+        "spall_end",
+        "ste_amplitude",
+    ):
+        return "user gear-fault / transmission-error input (default: none)"
     return "[A]"
 
 

@@ -17,6 +17,7 @@ from ._errors import ParameterError
 from ._faults import contact_loss, validate_fault
 from ._geometry import check_value, validate_geometry
 from ._kinematics import cage_ratio, spin_ratio
+from ._mesh import GearMesh, mesh_force
 from ._slip import SlipPattern, slip_angles
 
 
@@ -31,11 +32,13 @@ class Operating(eqx.Module):
         shaft_hz: reference shaft speed [Hz].
         gravity: gravitational acceleration along -y [m/s^2].
         cage_angle0: cage angle phi_0 at t = 0 [rad] (eq 4).
+        load_torque: torque of the load on the output shaft [N m] (gear rigs).
     """
 
     shaft_hz: Float[Array, ""] = eqx.field(converter=_arr)
     gravity: Float[Array, ""] = eqx.field(converter=_arr, default=9.81)
     cage_angle0: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
+    load_torque: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
 
 
 class Rig(eqx.Module):
@@ -48,6 +51,9 @@ class Rig(eqx.Module):
         links: linear spring-dampers between any DOFs, by name.
         operating: `Operating`.
         sensor: DOF whose acceleration is the primary output (static).
+        meshes: gear meshes by name (`GearMesh`).
+        torque_dofs: (DOF, factor) pairs: a constant torque factor * load_torque acts
+            on each (motor drive and load), static.
     """
 
     name: str = eqx.field(static=True)
@@ -56,6 +62,8 @@ class Rig(eqx.Module):
     links: dict[str, Spring]
     operating: Operating
     sensor: str = eqx.field(static=True)
+    meshes: dict[str, GearMesh] = eqx.field(default_factory=dict)
+    torque_dofs: tuple[tuple[str, float], ...] = eqx.field(static=True, default=())
 
 
 def dof_table(rig: Rig) -> list[Dof]:
@@ -108,6 +116,8 @@ def assemble(rig: Rig) -> LinearSystem:
             k = k.at[ib, ib].add(s.k).at[ia, ib].add(-s.k).at[ib, ia].add(-s.k)
             c = c.at[ib, ib].add(s.c).at[ia, ib].add(-s.c).at[ib, ia].add(-s.c)
     f_static = load - mass * vertical * rig.operating.gravity
+    for dof, factor in rig.torque_dofs:
+        f_static = f_static.at[index[dof]].add(factor * rig.operating.load_torque)
     return LinearSystem(mass=mass, k=k, c=c, f_static=f_static)
 
 
@@ -129,6 +139,24 @@ def bearing_forces(rig: Rig, t, q, slips: dict[str, SlipPattern], index=None):
         dx, dy = q[isx] - q[ipx], q[isy] - q[ipy]
         fx, fy = bearing_force(g, dx, dy, cos_phi, sin_phi, loss, b.sharpness)
         f = f.at[ipx].add(fx).at[ipy].add(fy).at[isx].add(-fx).at[isy].add(-fy)
+    return f
+
+
+def mesh_forces(rig: Rig, t, q, v, index=None):
+    """Gear-mesh forces and torques on every DOF at time t, shape (dof,)."""
+    index = dof_index(rig) if index is None else index
+    f = jnp.zeros_like(q)
+    angle = 2.0 * jnp.pi * rig.operating.shaft_hz * t  # nominal pinion angle
+    for m in rig.meshes.values():
+        rb1, rb2 = m.base_radii
+        i1, i2 = index[m.pinion_rot], index[m.gear_rot]
+        y1, y2 = index[m.pinion_y], index[m.gear_y]
+        delta = rb1 * q[i1] - rb2 * q[i2] + q[y1] - q[y2]
+        delta_dot = rb1 * v[i1] - rb2 * v[i2] + v[y1] - v[y2]
+        load = jnp.abs(rig.operating.load_torque) / rb2
+        force = mesh_force(m, angle, delta, delta_dot, load)
+        f = f.at[i1].add(-rb1 * force).at[i2].add(rb2 * force)
+        f = f.at[y1].add(-force).at[y2].add(force)
     return f
 
 

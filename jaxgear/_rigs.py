@@ -135,13 +135,13 @@ RIGS = {"cwru": cwru_rig, "mfpt": mfpt_rig}
 DEFAULT_FAULT_WIDTH = {"outer": 0.007 * 25.4e-3, "inner": 0.007 * 25.4e-3, "ball": 0.5e-3}
 
 
-def rig(name: str = "cwru") -> Rig:
-    """A built-in rig by name: ``cwru`` or ``mfpt`` (``unsw`` lands with the gearbox)."""
+def rig(name: str = "unsw") -> Rig:
+    """A built-in rig by name: ``unsw`` (the 34-DOF gearbox), ``cwru`` or ``mfpt``."""
     if name == "unsw":
-        raise ParameterError(
-            "rig 'unsw' (the 34-DOF gearbox) is not implemented yet; use --rig cwru or mfpt"
-        )
+        from ._unsw import unsw_rig
+
+        return unsw_rig()
     try:
         return RIGS[name]()
     except KeyError:
-        raise ParameterError(f"unknown rig {name!r}; known: {', '.join(RIGS)}") from None
+        raise ParameterError(f"unknown rig {name!r}; known: unsw, {', '.join(RIGS)}") from None

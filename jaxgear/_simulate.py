@@ -20,7 +20,7 @@ import optimistix as optx
 from jaxtyping import Array, Float
 
 from ._errors import ParameterError
-from ._rig import LinearSystem, Rig, assemble, bearing_forces, dof_index
+from ._rig import LinearSystem, Rig, assemble, bearing_forces, dof_index, mesh_forces
 from ._slip import SlipPattern, draw_slip
 from ._solver import RK4
 
@@ -89,6 +89,8 @@ def vector_field(t, y, args):
     q, v = y
     rig, slips, lin, index = args
     f = lin.f_static - lin.k @ q - lin.c @ v + bearing_forces(rig, t, q, slips, index)
+    if rig.meshes:
+        f = f + mesh_forces(rig, t, q, v, index)
     return v, f / lin.mass
 
 
@@ -101,8 +103,9 @@ def draw_slips(rig: Rig, key) -> dict[str, SlipPattern]:
 
 
 def static_equilibrium(rig: Rig, slips, lin: LinearSystem | None = None):
-    """Static displacement q with K q - F_bearing(0, q) = F_static [m].
+    """Static displacement q with K q - F_bearing(0, q) - F_mesh(0, q) = F_static [m].
 
+    Faults are left out (the state before the first fault is met).
     Newton's method (optimistix) from the linear solution with the bearings
     replaced by stiff springs; differentiable by the implicit function theorem.
 
@@ -111,6 +114,13 @@ def static_equilibrium(rig: Rig, slips, lin: LinearSystem | None = None):
     """
     lin = assemble(rig) if lin is None else lin
     index = dof_index(rig)
+    # the state before any fault is met: equilibrium of the healthy bearings (a fault
+    # in the load zone at t = 0 makes the contact law only C1, and Newton may stall)
+    rig = eqx.tree_at(
+        lambda r: [b.fault.width for b in r.blocks.values()],
+        rig,
+        [jnp.zeros_like(b.fault.width) for b in rig.blocks.values()],
+    )
     k_guess = lin.k
     for name, b in rig.blocks.items():
         # linearised contact: about n/2 balls loaded, 1.5 kb d^0.5 at d ~ 2 um
@@ -119,12 +129,21 @@ def static_equilibrium(rig: Rig, slips, lin: LinearSystem | None = None):
             i, j = index[f"{name}.shaft_{ax}"], index[f"{name}.ped_{ax}"]
             k_guess = k_guess.at[i, i].add(kl).at[j, j].add(kl)
             k_guess = k_guess.at[i, j].add(-kl).at[j, i].add(-kl)
+    for m in rig.meshes.values():
+        # linearised mesh at its mean stiffness along delta = rb1 th1 - rb2 th2 + y1 - y2
+        rb1, rb2 = m.base_radii
+        b = jnp.zeros(lin.mass.shape[0])
+        b = b.at[index[m.pinion_rot]].add(rb1).at[index[m.gear_rot]].add(-rb2)
+        b = b.at[index[m.pinion_y]].add(1.0).at[index[m.gear_y]].add(-1.0)
+        k_guess = k_guess + jnp.mean(m.table.coef[:, 3, :]) * jnp.outer(b, b)
     q0 = jnp.linalg.solve(k_guess, lin.f_static)
 
     scale = 1.0 / jnp.diag(k_guess)
 
     def residual(q, _):
         f = lin.f_static - lin.k @ q + bearing_forces(rig, 0.0, q, slips, index)
+        if rig.meshes:
+            f = f + mesh_forces(rig, 0.0, q, jnp.zeros_like(q), index)
         return f * scale  # force / stiffness: metres, comparable across DOFs
 
     sol = optx.root_find(
@@ -304,3 +323,13 @@ def simulate(
         channels={c: acc[:, i] for i, c in enumerate(chans)},
         meta=meta,
     )
+
+
+def load_zone_angle(rig: Rig, block: str) -> float:
+    """Direction [rad] of a bearing's static shaft-to-housing displacement: the centre
+    of its load zone, where an outer-race fault is met by the most heavily loaded balls."""
+    q, _ = static_equilibrium(rig, draw_slips(rig, jax.random.key(0)))
+    index = dof_index(rig)
+    dx = q[index[f"{block}.shaft_x"]] - q[index[f"{block}.ped_x"]]
+    dy = q[index[f"{block}.shaft_y"]] - q[index[f"{block}.ped_y"]]
+    return float(jnp.arctan2(dy, dx))

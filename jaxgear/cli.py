@@ -21,7 +21,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("simulate", help="simulate a rig and write the sensor signal")
-    s.add_argument("--rig", default="cwru", help="built-in rig: cwru (default) or mfpt")
+    s.add_argument("--rig", default="unsw", help="built-in rig: unsw (default), cwru or mfpt")
     s.add_argument("--config", help="TOML parameter file (as printed by 'jaxgear params')")
     s.add_argument(
         "--set",
@@ -55,11 +55,11 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     q = sub.add_parser("params", help="print a rig's parameters as TOML")
-    q.add_argument("--rig", default="cwru")
+    q.add_argument("--rig", default="unsw")
     q.add_argument("--fittable", action="store_true", help="only the identifiable parameters")
 
     d = sub.add_parser("dofs", help="print a rig's DOF table")
-    d.add_argument("--rig", default="cwru")
+    d.add_argument("--rig", default="unsw")
     return p
 
 
@@ -89,7 +89,9 @@ def _build_rig(a):
     if a.fault != "none" or a.fault_width_mm is not None:
         width = jg.DEFAULT_FAULT_WIDTH.get(a.fault, 0.0)
         width = a.fault_width_mm * 1e-3 if a.fault_width_mm is not None else width
-        rig = jg.with_fault(rig, block, jg.fault(a.fault, width))
+        # an outer-race fault sits at the centre of the load zone, as in the CWRU @6 records
+        angle = jg.load_zone_angle(rig, block) if a.fault == "outer" else None
+        rig = jg.with_fault(rig, block, jg.fault(a.fault, width, angle=angle))
     for text in a.set:
         rig = set_path(rig, *parse_assignment(text))
     return rig, block

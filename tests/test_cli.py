@@ -11,7 +11,14 @@ import jaxgear as jg
 from jaxgear.cli import main
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-SHORT = ["--duration", "0.05", "--fs", "12000"]  # one compiled program for all CLI runs
+SHORT = [
+    "--rig",
+    "cwru",
+    "--duration",
+    "0.05",
+    "--fs",
+    "12000",
+]  # one compiled program for all CLI runs
 
 
 def test_simulate_writes_signal_meta_and_figure(tmp_path):
@@ -87,7 +94,6 @@ def test_params_fittable_lists_only_fittable(capsys):
         (["simulate", "--set", "blocks.de.res_k=abc"], "cannot parse value"),
         (["simulate", "--set", 'blocks.de.res_k="abc"'], "expected a number"),
         (["simulate", "--fs", "1e6"], "above the integration rate"),
-        (["simulate", "--rig", "unsw"], "not implemented yet"),
         (["simulate", "--rig", "nope"], "unknown rig"),
         (["simulate", "--bearing", "nope"], "unknown bearing"),
         (["simulate", "--fault-width-mm", "20"], "narrower than the ball"),
@@ -97,6 +103,8 @@ def test_params_fittable_lists_only_fittable(capsys):
 )
 def test_user_errors_are_one_line_and_write_nothing(argv, message, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    if "--rig" not in argv:
+        argv = [argv[0], "--rig", "cwru", *argv[1:]]  # the paths above are the CWRU rig's
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("jaxgear: error:") and message in err[-1]
