@@ -61,3 +61,29 @@ def test_spline_interpolates_and_is_periodic():
     assert float(f(period * 7 + 0.3 * period)) == pytest.approx(float(f(0.3 * period)), rel=1e-9)
     g = jax.grad(f)
     assert float(g(period - 1e-7)) == pytest.approx(float(g(1e-7)), rel=1e-3, abs=1e3)
+
+
+def test_root_crack_weakens_only_the_cracked_tooth_mesh_cycle():
+    import jaxgear as jg
+    from jaxgear._mesh import mesh_force
+
+    mesh = jg.rig("unsw").meshes["mesh"]
+    cracked = eqx_replace(mesh, crack_ratio=0.5, fault_tooth=3.0)
+    period = 2 * math.pi / Z
+    angles = jnp.linspace(0.0, 2 * math.pi, 32 * 64, endpoint=False)
+    f0 = jax.vmap(lambda a: mesh_force(mesh, a, 3e-6, 0.0, 1000.0))(angles)
+    f1 = jax.vmap(lambda a: mesh_force(cracked, a, 3e-6, 0.0, 1000.0))(angles)
+    lower = np.asarray(f1) < np.asarray(f0) * (1 - 1e-9)
+    eps = contact_ratio(Z, Z, M, A)
+    # weaker for the tooth's contact cycle (eps mesh periods), once per revolution
+    assert lower.mean() == pytest.approx(eps / Z, abs=2.0 / angles.size * 8)
+    starts = np.flatnonzero(np.diff(lower.astype(int)) == 1)
+    assert len(starts) == 1
+    assert float(angles[starts[0] + 1]) == pytest.approx(3 * period, abs=period / 32)
+    assert np.min(np.asarray(f1) / np.asarray(f0)) > 0.45  # at most half the pair lost
+
+
+def eqx_replace(module, **kw):
+    import dataclasses
+
+    return dataclasses.replace(module, **kw)
