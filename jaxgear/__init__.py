@@ -15,6 +15,7 @@ from ._errors import ParameterError as ParameterError
 from ._errors import SimulationError as SimulationError
 from ._faults import KINDS as FAULT_KINDS
 from ._faults import LocalizedFault as LocalizedFault
+from ._faults import combine as combine_faults
 from ._faults import fault as fault
 from ._faults import fault_depths as fault_depths
 from ._geometry import BearingGeometry as BearingGeometry

@@ -25,7 +25,9 @@ from jaxtyping import Array, Float, Int
 from ._errors import ParameterError
 from ._geometry import BearingGeometry, check_value
 
-KINDS = {"none": 0, "outer": 1, "inner": 2, "ball": 3}
+KINDS = {"none": 0, "outer": 1, "inner": 2, "ball": 3, "extended_outer": 4, "extended_inner": 5}
+#: Knots of the random roughness profile of an extended fault.
+ROUGHNESS_KNOTS = 512  # ~24 um apart over 1/8 of a UNSW inner race: asperity scale
 
 
 def _farr(x):
@@ -40,8 +42,10 @@ class LocalizedFault(eqx.Module):
     """One or more localized faults on one bearing (leading axis: fault index).
 
     Attributes:
-        kind: 0 none, 1 outer race, 2 inner race, 3 rolling element.
-        width: slot width 2x along the rolling direction [m]; 0 is healthy.
+        kind: 0 none, 1 outer race, 2 inner race, 3 rolling element, 4 extended outer
+            race, 5 extended inner race (Sawalhi & Randall Part II: a rough arc).
+        width: slot width 2x along the rolling direction [m]; 0 is healthy. For an
+            extended fault, the arc length of the rough region along the race.
         depth: physical slot depth [m]; the effective loss of contact is
             min(curvature-limited drop of eqs 8-10, depth).
         angle: outer race: fault angle in space [rad] (from +x towards +y; -pi/2 is
@@ -52,6 +56,9 @@ class LocalizedFault(eqx.Module):
         edge: fraction of the half-width over which the depth tapers, in (0, 1].
         equal_depths: 1 to give a ball spall the same depth and width on both races
             (the ablation of seed s5.2); 0 for the curvature-dependent eqs 7-11.
+        roughness: relative depth in [0, 1] at `ROUGHNESS_KNOTS` points along an
+            extended fault's arc, drawn from a seed (shape (faults, knots); knots = 0
+            when no fault of the tree is extended, so healthy runs pay nothing).
     """
 
     kind: Int[Array, " faults"] = eqx.field(converter=_iarr)
@@ -61,37 +68,52 @@ class LocalizedFault(eqx.Module):
     ball: Int[Array, " faults"] = eqx.field(converter=_iarr)
     edge: Float[Array, " faults"] = eqx.field(converter=_farr)
     equal_depths: Float[Array, " faults"] = eqx.field(converter=_farr)
+    roughness: Float[Array, "faults knots"] = eqx.field(
+        converter=lambda x: jnp.asarray(x, dtype=float), default_factory=lambda: jnp.zeros((1, 0))
+    )
 
 
 def fault(
     kind: str = "none",
     width: float = 0.0,
     *,
-    depth: float = 0.5e-3,
+    depth: float | None = None,
     angle: float | None = None,
     ball: int = 0,
     edge: float = 0.2,
     equal_depths: bool = False,
+    seed: int = 0,
+    roughness_knots: int | None = None,
 ) -> LocalizedFault:
     """Build one localized fault.
 
     Args:
         kind: ``none``, ``outer``, ``inner`` or ``ball``.
         width: slot width 2x [m].
-        depth: physical slot depth [m] (default 0.5 mm, the seed's notch).
+        depth: physical slot depth [m] (default 0.5 mm, the seed's notch); for an
+            extended fault the peak roughness depth (default 5 um [A]).
         angle: see `LocalizedFault`; default -pi/2 (bottom) for the outer race, 0
             otherwise.
         ball, edge, equal_depths: see `LocalizedFault`.
+        seed: seed of an extended fault's roughness profile.
+        roughness_knots: knots of the roughness profile (default `ROUGHNESS_KNOTS` for
+            extended faults, 0 otherwise); give every fault of a vmapped batch the same.
     """
     if kind not in KINDS:
         raise ParameterError(f"unknown fault kind {kind!r}; use one of {', '.join(KINDS)}")
+    if depth is None:
+        depth = 5e-6 if kind.startswith("extended") else 0.5e-3
     check_value("fault width", width, nonneg=True)
     check_value("fault depth", depth, nonneg=True)
     check_value("fault edge", edge, positive=True)
     if not 0 < edge <= 1:
         raise ParameterError(f"fault edge must be in (0, 1], got {edge}")
     if angle is None:
-        angle = -np.pi / 2 if kind == "outer" else 0.0
+        angle = -np.pi / 2 if kind in ("outer", "extended_outer") else 0.0
+    extended = kind.startswith("extended")
+    if roughness_knots is None:
+        roughness_knots = ROUGHNESS_KNOTS if extended else 0
+    rough = np.random.default_rng(seed).uniform(0.0, 1.0, (1, int(roughness_knots)))
     return LocalizedFault(
         kind=KINDS[kind] if width > 0 else 0,
         width=width if kind != "none" else 0.0,
@@ -100,6 +122,7 @@ def fault(
         ball=ball,
         edge=edge,
         equal_depths=float(equal_depths),
+        roughness=rough,
     )
 
 
@@ -110,12 +133,17 @@ def validate_fault(f: LocalizedFault, g: BearingGeometry, where: str = "fault") 
         ball = np.asarray(f.ball)
     except Exception:
         return
-    if np.any((kind < 0) | (kind > 3)):
-        raise ParameterError(f"{where}.kind must be 0..3 (none/outer/inner/ball), got {kind}")
+    if np.any((kind < 0) | (kind > 5)):
+        raise ParameterError(f"{where}.kind must be 0..5 ({', '.join(KINDS)}), got {kind}")
     check_value(f"{where}.width", width, nonneg=True)
     check_value(f"{where}.depth", f.depth, nonneg=True)
     db = float(np.asarray(g.d_ball))
-    if np.any(width >= db):
+    extended = kind >= 4
+    if np.any(extended) and np.asarray(f.roughness).shape[-1] < 4:
+        raise ParameterError(f"{where}: an extended fault needs roughness knots (>= 4)")
+    if np.any(extended & (width >= np.pi * float(np.asarray(g.r_inner)))):
+        raise ParameterError(f"{where}.width: an extended fault must cover less than half the race")
+    if np.any(~extended & (width >= db)):
         raise ParameterError(
             f"{where}.width={width.max():.4g} m must be narrower than the ball (d_ball={db:.4g} m)"
         )
@@ -198,4 +226,54 @@ def contact_loss(
     losses = jax.vmap(one)(
         f.kind, f.ball, f.angle, f.edge, d_in, d_out, w_in, w_out, w_in_ball, d_in_ball
     )
+    if f.roughness.shape[-1] >= 4:  # static: only trees that hold an extended fault
+        losses = losses + jax.vmap(
+            lambda kind, angle, edge, width, depth, rough: _extended(
+                kind, angle, edge, width, depth, rough, g, phi, shaft_angle
+            )
+        )(f.kind, f.angle, f.edge, f.width, f.depth, f.roughness)
     return jnp.sum(losses, axis=0)
+
+
+def _extended(kind, angle, edge, width, depth, rough, g, phi, shaft_angle):
+    """Loss of contact over a rough arc of the outer (kind 4) or inner (kind 5) race.
+
+    The depth is ``depth`` times a C1 Catmull-Rom interpolation of the seeded
+    roughness knots across the arc, times the usual gradual profile at its ends.
+    """
+    inner = kind == 5
+    radius = jnp.where(inner, g.r_inner, g.r_outer)
+    half = 0.5 * width / radius
+    u = _wrap(phi - angle - jnp.where(inner, shaft_angle, 0.0))
+    n = rough.shape[0]
+    h = jnp.where(half > 0, half, 1.0)
+    x = jnp.clip((u + h) / (2.0 * h), 0.0, 1.0) * (n - 1)  # knot coordinate
+    k = jnp.clip(jnp.floor(x).astype(int), 0, n - 2)
+    t = x - k.astype(x.dtype)
+    p = [rough[jnp.clip(k + i, 0, n - 1)] for i in (-1, 0, 1, 2)]
+    r = 0.5 * (
+        2.0 * p[1]
+        + (p[2] - p[0]) * t
+        + (2 * p[0] - 5 * p[1] + 4 * p[2] - p[3]) * t**2
+        + (3 * p[1] - p[0] - 3 * p[2] + p[3]) * t**3
+    )
+    loss = depth * jnp.clip(r, 0.0, 1.0) * profile(u, half, edge)
+    return jnp.where(kind >= 4, loss, 0.0)
+
+
+def combine(*faults: LocalizedFault) -> LocalizedFault:
+    """Several faults on one bearing, as one `LocalizedFault` with a longer fault axis."""
+    if not faults:
+        raise ParameterError("combine needs at least one fault")
+    knots = max(f.roughness.shape[-1] for f in faults)
+
+    def pad(r):
+        return jnp.pad(r, ((0, 0), (0, knots - r.shape[-1])), constant_values=0.0)
+
+    return LocalizedFault(
+        **{
+            name: jnp.concatenate([getattr(f, name) for f in faults])
+            for name in ("kind", "width", "depth", "angle", "ball", "edge", "equal_depths")
+        },
+        roughness=jnp.concatenate([pad(f.roughness) for f in faults]),
+    )

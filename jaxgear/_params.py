@@ -52,7 +52,7 @@ UNITS = {
     "load_y": "N",
     "load": "N or N m",
     "speed_ratio": "-",
-    "kind": "0 none, 1 outer, 2 inner, 3 ball",
+    "kind": "0 none, 1 outer, 2 inner, 3 ball, 4 extended outer, 5 extended inner",
     "width": "m (slot width 2x)",
     "depth": "m (physical slot depth)",
     "angle": "rad",

@@ -88,10 +88,15 @@ def _build_rig(a):
         rig = set_path(rig, "operating.shaft_hz", a.shaft_hz)
     if a.fault != "none" or a.fault_width_mm is not None:
         width = jg.DEFAULT_FAULT_WIDTH.get(a.fault, 0.0)
+        if a.fault.startswith("extended"):  # one eighth of the race circumference
+            g = rig.blocks[block].geometry
+            r = g.r_inner if a.fault == "extended_inner" else g.r_outer
+            width = float(2 * 3.141592653589793 * r / 8)
         width = a.fault_width_mm * 1e-3 if a.fault_width_mm is not None else width
         # an outer-race fault sits at the centre of the load zone, as in the CWRU @6 records
-        angle = jg.load_zone_angle(rig, block) if a.fault == "outer" else None
-        rig = jg.with_fault(rig, block, jg.fault(a.fault, width, angle=angle))
+        outer = a.fault in ("outer", "extended_outer")
+        angle = jg.load_zone_angle(rig, block) if outer else None
+        rig = jg.with_fault(rig, block, jg.fault(a.fault, width, angle=angle, seed=a.seed))
     for text in a.set:
         rig = set_path(rig, *parse_assignment(text))
     return rig, block

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import jaxgear as jg
-from jaxgear._faults import contact_loss, profile
+from jaxgear._faults import ROUGHNESS_KNOTS, contact_loss, profile
 
 
 def test_paper_ball_fault_depths_and_widths():
@@ -96,3 +96,47 @@ def test_bad_fault_input():
     r = jg.with_fault(jg.rig("cwru"), "de", jg.fault("ball", 1e-4, ball=20))
     with pytest.raises(jg.ParameterError, match="ball must be in"):
         jg.simulate(r, duration=0.01)
+
+
+def test_several_faults_on_one_bearing_add_up():
+    g = jg.bearing("skf6205")
+    t = np.arange(0, 0.2, 5e-5)
+    outer, inner = jg.fault("outer", 0.3e-3), jg.fault("inner", 0.3e-3, angle=1.0)
+    both = jg.combine_faults(outer, inner, jg.fault("extended_outer", 5e-3, angle=1.5, seed=2))
+    assert both.kind.shape == (3,) and both.roughness.shape == (3, ROUGHNESS_KNOTS)
+
+    def loss(f):
+        return _loss_fault_over_time(f, t, g)
+
+    ext = jg.fault("extended_outer", 5e-3, angle=1.5, seed=2)
+    np.testing.assert_allclose(loss(both), loss(outer) + loss(inner) + loss(ext), atol=1e-15)
+
+
+def test_extended_fault_is_a_rough_arc_drawn_from_a_seed():
+    g = jg.bearing("koyo1205")
+    arc = 2 * np.pi * float(g.r_inner) / 8
+    t = np.arange(0, 0.3, 2e-5)
+    a = _loss_fault_over_time(jg.fault("extended_inner", arc, seed=1), t, g)
+    b = _loss_fault_over_time(jg.fault("extended_inner", arc, seed=1), t, g)
+    c = _loss_fault_over_time(jg.fault("extended_inner", arc, seed=2), t, g)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert 0 < a.max() <= 5e-6
+    # each ball spends about one eighth of its time over the arc
+    assert (a[:, 0] > 0).mean() == pytest.approx(1 / 8, abs=0.02)
+    # rough: the depth along the arc varies (not a flat-bottomed slot)
+    inside = a[:, 0][a[:, 0] > 0]
+    assert inside.std() > 0.1 * inside.mean()
+
+
+def _loss_fault_over_time(f, t, g, shaft_hz=10.0):
+    import jax
+
+    from jaxgear._kinematics import cage_ratio, spin_ratio
+
+    ws = 2 * np.pi * shaft_hz
+
+    def at(ti):
+        phi = 2 * jnp.pi * jnp.arange(g.n_balls, dtype=float) / g.n_balls + cage_ratio(g) * ws * ti
+        return contact_loss(f, g, phi, ws * ti, spin_ratio(g) * ws * ti)
+
+    return np.asarray(jax.jit(jax.vmap(at))(jnp.asarray(t)))

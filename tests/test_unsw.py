@@ -9,6 +9,7 @@ import pytest
 import scipy.signal
 
 import jaxgear as jg
+from jaxgear._faults import ROUGHNESS_KNOTS
 from jaxgear._simulate import make_plan, run, trajectory
 
 FS = 48000.0
@@ -37,17 +38,26 @@ def freqs(base):
 
 @pytest.fixture(scope="module")
 def one_second(base):
-    """Healthy, outer (centre of the load zone), inner, and a pinion tooth spall: 1 s."""
+    """Healthy, outer (centre of the load zone), inner, a pinion tooth spall, and an
+    extended inner-race fault over 1/8 of the race: one program, 1 s each."""
     w = jg.DEFAULT_FAULT_WIDTH
     zone = jg.load_zone_angle(base, BLOCK)
-    spall = eqx.tree_at(lambda r: r.meshes["mesh"].spall_depth, base, jnp.asarray(20e-6))
+    arc = 2 * np.pi * float(base.blocks[BLOCK].geometry.r_inner) / 8
+
+    def on(f):  # same roughness shape for every member, so that they stack
+        return jg.with_fault(base, BLOCK, f)
+
+    healthy = on(jg.fault("none", roughness_knots=ROUGHNESS_KNOTS))
+    spall = eqx.tree_at(lambda r: r.meshes["mesh"].spall_depth, healthy, jnp.asarray(20e-6))
     rigs = [
-        base,
-        jg.with_fault(base, BLOCK, jg.fault("outer", w["outer"], angle=zone)),
-        jg.with_fault(base, BLOCK, jg.fault("inner", w["inner"])),
+        healthy,
+        on(jg.fault("outer", w["outer"], angle=zone, roughness_knots=ROUGHNESS_KNOTS)),
+        on(jg.fault("inner", w["inner"], roughness_knots=ROUGHNESS_KNOTS)),
         spall,
+        on(jg.fault("extended_inner", arc, seed=3)),
     ]
-    return dict(zip(["none", "outer", "inner", "spall"], _batch(rigs, 1.0)))
+    names = ["none", "outer", "inner", "spall", "extended_inner"]
+    return dict(zip(names, _batch(rigs, 1.0)))
 
 
 @pytest.fixture(scope="module")
@@ -122,6 +132,22 @@ def test_inner_race_fault_gives_bpfi_with_shaft_sidebands(one_second, freqs):
     assert lv["bpfi"][0] >= 10.0 and abs(lv["bpfi"][1] - freqs["bpfi"]) <= f[1] - f[0]
     for side in (-1, 1):
         assert jg.line_db(f, s, freqs["bpfi"] + side * freqs["shaft"])[0] >= 6.0
+
+
+def test_extended_inner_fault_raises_smeared_content_around_bpfi(one_second, freqs):
+    def around_bpfi(x):
+        f, s = jg.squared_envelope_spectrum(x, FS, BAND)
+        win = np.abs(f - freqs["bpfi"]) <= 2.5 * freqs["shaft"]
+        return np.asarray(s)[win], jg.line_db(f, s, freqs["bpfi"])[0]
+
+    (ext, db_ext), (healthy, _), (local, db_local) = (
+        around_bpfi(one_second[c]) for c in ("extended_inner", "none", "inner")
+    )
+    assert 10 * np.log10(np.sum(ext**2) / np.sum(healthy**2)) >= 6.0  # raised
+    # smeared: BPFI still shows, but stands less above a higher floor than for a
+    # localized spall (measured: 26.6 vs 29.8 dB; floor/peak 0.052 vs 0.033)
+    assert db_ext >= 10.0 and db_ext < db_local - 1.0
+    assert np.median(ext) / ext.max() > 1.2 * np.median(local) / local.max()
 
 
 def test_ball_fault_envelope_and_bsf_ablation(ball_three_seconds, one_second, freqs):
