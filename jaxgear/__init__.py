@@ -10,6 +10,8 @@ from ._components import pedestal_block as pedestal_block
 from ._contact import bearing_force as bearing_force
 from ._contact import contact_loads as contact_loads
 from ._contact import smooth_positive as smooth_positive
+from ._diagnostics import Diagnosis as Diagnosis
+from ._diagnostics import diagnose as diagnose
 from ._errors import JaxgearError as JaxgearError
 from ._errors import ParameterError as ParameterError
 from ._errors import SimulationError as SimulationError
@@ -25,6 +27,10 @@ from ._geometry import custom_bearing as custom_bearing
 from ._geometry import hertz_kb as hertz_kb
 from ._kinematics import FaultFrequencies as FaultFrequencies
 from ._kinematics import fault_frequencies as fault_frequencies
+from ._kurtogram import kurtogram as kurtogram
+from ._kurtogram import spectral_kurtosis as spectral_kurtosis
+from ._loaders import Recording as Recording
+from ._loaders import load as load_recording
 from ._params import get_path as get_path
 from ._params import set_path as set_path
 from ._params import to_toml as to_toml
@@ -40,6 +46,7 @@ from ._simulate import Signal as Signal
 from ._simulate import load_zone_angle as load_zone_angle
 from ._simulate import simulate as simulate
 from ._simulate import static_equilibrium as static_equilibrium
+from ._spectra import bandpass as bandpass
 from ._spectra import line_db as line_db
 from ._spectra import squared_envelope_spectrum as squared_envelope_spectrum
 from ._spectra import welch_psd as welch_psd

@@ -66,3 +66,88 @@ def plot_signal(accel, fs: float, freqs: FaultFrequencies, band, path: str, titl
     ax[2].legend(loc="upper right", ncol=5, fontsize=8)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_diagnosis(
+    x, fs: float, diagnosis, kurtogram, freqs: FaultFrequencies, path: str, title: str = ""
+):
+    """Save a 3-panel figure: kurtogram map with the chosen band, PSD, and the SES of
+    the chosen band with fault lines (solid), harmonics and sidebands (dotted)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(9, 10), constrained_layout=True)
+    nmax = max(len(r) for r in kurtogram.kurtosis)
+    grid = np.full((len(kurtogram.levels), nmax), np.nan)
+    for i, row in enumerate(kurtogram.kurtosis):
+        grid[i] = (
+            np.repeat(row, nmax // len(row))
+            if nmax % len(row) == 0
+            else np.interp(np.linspace(0, len(row) - 1, nmax), np.arange(len(row)), row)
+        )
+    im = ax[0].imshow(
+        grid,
+        aspect="auto",
+        origin="upper",
+        cmap="viridis",
+        extent=(0, fs / 2e3, len(kurtogram.levels) - 0.5, -0.5),
+    )
+    ax[0].set_yticks(range(len(kurtogram.levels)), [f"{lv:g}" for lv in kurtogram.levels])
+    lo, hi = diagnosis.band_hz
+    ax[0].axvspan(lo / 1e3, hi / 1e3, fill=False, ec="r", lw=1.5)
+    ax[0].set(xlabel="frequency [kHz]", ylabel="level", title=title or "fast kurtogram")
+    fig.colorbar(im, ax=ax[0], label="envelope kurtosis")
+    f, p = welch_psd(np.asarray(x), fs, nperseg=min(4096, len(x)))
+    ax[1].plot(f / 1e3, 10 * np.log10(np.asarray(p) + 1e-30), lw=0.7)
+    ax[1].axvspan(lo / 1e3, hi / 1e3, color="tab:orange", alpha=0.15, label="chosen band")
+    ax[1].set(xlabel="frequency [kHz]", ylabel="PSD [dB]")
+    ax[1].legend(loc="upper right")
+    fe, s = squared_envelope_spectrum(np.asarray(x), fs, diagnosis.band_hz)
+    d = freqs.as_dict()
+    fmax = min(fe[-1], 3.3 * max(d["bpfi"], d["2xbsf"]))
+    keep = fe <= fmax
+    ax[2].plot(fe[keep], np.asarray(s)[keep], lw=0.7, color="k")
+    for key, (label, color) in LINE_STYLES.items():
+        for h in (1, 2, 3):
+            if h * d[key] <= fmax:
+                ax[2].axvline(
+                    h * d[key],
+                    color=color,
+                    ls="-" if h == 1 else ":",
+                    lw=0.9,
+                    label=label if h == 1 else None,
+                )
+    for side in (-1, 1):
+        ax[2].axvline(d["bpfi"] + side * d["shaft"], color="tab:blue", ls="--", lw=0.6)
+        ax[2].axvline(d["2xbsf"] + side * d["ftf"], color="tab:green", ls="--", lw=0.6)
+    ax[2].set(
+        xlabel="frequency [Hz]",
+        ylabel="SES",
+        title=f"verdict: {diagnosis.verdict} (margin {diagnosis.margin_db:.1f} dB)",
+    )
+    ax[2].legend(loc="upper right", ncol=5, fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_psd_comparison(a, b, fs: float, path: str, labels=("a", "b"), nperseg: int = 2048):
+    """Save the Welch PSDs of two signals in dB, and their difference."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f, pa = welch_psd(np.asarray(a), fs, nperseg)
+    _, pb = welch_psd(np.asarray(b), fs, nperseg)
+    da, db = 10 * np.log10(np.asarray(pa) + 1e-30), 10 * np.log10(np.asarray(pb) + 1e-30)
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True, constrained_layout=True)
+    ax[0].plot(f / 1e3, da, lw=0.7, label=labels[0])
+    ax[0].plot(f / 1e3, db, lw=0.7, label=labels[1])
+    ax[0].set(ylabel="PSD [dB]")
+    ax[0].legend()
+    ax[1].plot(f / 1e3, db - da, lw=0.7, color="k")
+    ax[1].set(xlabel="frequency [kHz]", ylabel=f"{labels[1]} - {labels[0]} [dB]")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -58,6 +58,30 @@ def _parser() -> argparse.ArgumentParser:
     q.add_argument("--rig", default="unsw")
     q.add_argument("--fittable", action="store_true", help="only the identifiable parameters")
 
+    g = sub.add_parser("diagnose", help="diagnose a bearing from a recording (SK band, SES)")
+    g.add_argument("file", help=".mat (CWRU, MFPT), .npz (jaxgear), .npy/.csv/.wav (with --fs)")
+    g.add_argument("--channel", help="CWRU channel DE (default), FE or BA; .npz array name")
+    g.add_argument("--fs", type=float, help="sample rate [Hz] (required for .npy/.csv)")
+    g.add_argument(
+        "--bearing",
+        help="catalogue bearing (default: skf6205 for CWRU, mfpt for "
+        "MFPT, the simulated bearing for jaxgear .npz)",
+    )
+    g.add_argument(
+        "--geometry",
+        metavar="N,D_BALL_MM,D_PITCH_MM,ALPHA_DEG",
+        help="bearing geometry instead of --bearing",
+    )
+    g.add_argument("--shaft-hz", type=float, help="nominal shaft speed [Hz] (default: the file's)")
+    g.add_argument(
+        "--no-speed-estimate",
+        action="store_true",
+        help="use the nominal speed as is (default: refine it within +-0.5 %%)",
+    )
+    g.add_argument("--whiten", action="store_true", help="cepstrum pre-whitening first")
+    g.add_argument("--json", help="write the diagnosis as JSON")
+    g.add_argument("--plot", help="write the kurtogram / PSD / SES figure")
+
     d = sub.add_parser("dofs", help="print a rig's DOF table")
     d.add_argument("--rig", default="unsw")
     return p
@@ -159,6 +183,63 @@ def _params(a) -> None:
     print(jg.to_toml(jg.rig(a.rig), only=FITTABLE if a.fittable else None), end="")
 
 
+def _diagnose(a) -> None:
+    import jaxgear as jg
+    from jaxgear._diagnostics import diagnose
+    from jaxgear._kurtogram import kurtogram
+    from jaxgear._loaders import load
+
+    rec = load(a.file, channel=a.channel, fs=a.fs)
+    if a.geometry:
+        try:
+            n, db, dp, alpha = (float(v) for v in a.geometry.split(","))
+        except ValueError:
+            raise jg.ParameterError(
+                f"--geometry expects N,D_BALL_MM,D_PITCH_MM,ALPHA_DEG, got {a.geometry!r}"
+            ) from None
+        geometry = jg.custom_bearing(int(n), db, dp, alpha)
+    else:
+        name = a.bearing or {"cwru": "skf6205", "mfpt": "mfpt"}.get(rec.meta.get("format"))
+        if name is None and rec.meta.get("format") == "npz":
+            block = rec.meta.get("fault", {}).get("block")
+            params = rec.meta.get("params", {}).get("blocks", {}).get(block, {}).get("geometry")
+            if params:
+                geometry = jg.BearingGeometry(**{k: v for k, v in params.items()})
+                name = "from-file"
+        if name is None:
+            raise jg.ParameterError("no bearing known for this file: give --bearing or --geometry")
+        if name != "from-file":
+            geometry = jg.bearing(name)
+    shaft = a.shaft_hz or rec.shaft_hz
+    if shaft is None or not shaft > 0:
+        raise jg.ParameterError("no shaft speed in the file: give --shaft-hz")
+    d = diagnose(
+        rec.signal, rec.fs, geometry, shaft, estimate_speed=not a.no_speed_estimate, whiten=a.whiten
+    )
+    out = {**d.as_dict(), "file": str(a.file), "bearing": geometry.name}
+    print(
+        f"{a.file}: verdict {d.verdict} (margin {d.margin_db:.1f} dB), band "
+        f"{d.band_hz[0]:.0f}-{d.band_hz[1]:.0f} Hz, shaft {d.shaft_hz:.3f} Hz; scores "
+        + ", ".join(f"{k} {v:.1f} dB" for k, v in d.scores.items())
+    )
+    if a.json:
+        with open(a.json, "w", encoding="utf-8") as fh:
+            json.dump(out, fh, indent=1)
+    if a.plot:
+        from jaxgear._plot import plot_diagnosis
+
+        kg = kurtogram(rec.signal, rec.fs)
+        plot_diagnosis(
+            rec.signal,
+            rec.fs,
+            d,
+            kg,
+            jg.fault_frequencies(geometry, d.shaft_hz),
+            a.plot,
+            title=f"{a.file}",
+        )
+
+
 def _dofs(a) -> None:
     import jaxgear as jg
 
@@ -178,7 +259,13 @@ def main(argv=None) -> int:
 
     try:
         with jax.enable_x64(True):
-            {"simulate": _simulate, "params": _params, "dofs": _dofs}[args.command](args)
+            commands = {
+                "simulate": _simulate,
+                "params": _params,
+                "dofs": _dofs,
+                "diagnose": _diagnose,
+            }
+            commands[args.command](args)
     except JaxgearError as e:
         print(f"jaxgear: error: {e}", file=sys.stderr)
         return 2
