@@ -10,9 +10,9 @@ of the line level (negative levels count as 0): outer = BPFO, inner = BPFI, ball
 2xBSF. The largest score wins if it reaches `VERDICT_DB`, otherwise the verdict is
 ``none``; the margin is the winner's lead over the runner-up. The band is the
 kurtogram's best; if its SES shows no fault, the next `TOP_BANDS` - 1 most impulsive
-bands are tried in order (impulsiveness can come from sources other than the bearing,
-e.g. the MFPT inner-race record's high band), and the first that shows one is kept. Averaging harmonics keeps
-a single coincident line (e.g. a BPFI sideband landing on 2xBSF) from deciding.
+bands are tried in order (impulsiveness can come from sources other than the bearing),
+and the first that shows one is kept. Averaging harmonics keeps a single coincident
+line (e.g. a BPFI sideband landing on 2xBSF) from deciding.
 """
 
 from __future__ import annotations
@@ -50,8 +50,9 @@ def estimate_shaft_speed(
 ) -> float:
     """Shaft speed [Hz] within +-rel_range of ``nominal``: the comb of its first
     harmonics with the most power in the spectrum (interpolated between bins). Returns
-    ``nominal`` if no comb stands out (2x the median over the search range). The range is narrow on purpose: recordings drift a little
-    from their nominal speed, and a wide search locks onto other machine lines."""
+    ``nominal`` if no comb stands out (2x the median over the search range). The range
+    is narrow on purpose: recordings drift a little from their nominal speed, and a
+    wide search locks onto other machine lines."""
     x = np.asarray(x, dtype=float)
     power = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(x.size))) ** 2
     df = fs / x.size
