@@ -221,3 +221,11 @@ def test_bad_simulation_input():
     bad = dataclasses.replace(rig, sensor="nope")
     with pytest.raises(jg.ParameterError, match="sensor"):
         jg.simulate(bad, duration=0.01)
+
+
+@pytest.mark.parametrize("case", ["none", "outer", "inner", "ball"])
+def test_simulated_cwru_signals_get_the_right_verdict(batch, case):
+    signals, freqs = batch
+    g = jg.bearing("skf6205")
+    d = jg.diagnose(signals[case], FS, g, freqs["shaft"], estimate_speed=False)
+    assert d.verdict == case, (d.scores, d.band_hz)

@@ -211,3 +211,11 @@ def test_gradients_through_full_model_match_finite_differences(short):
         h = 1e-5 * float(v)
         fd = float(f({**x0, name: v + h}) - f({**x0, name: v - h})) / (2 * h)
         assert float(grads[name]) == pytest.approx(fd, rel=1e-4), name
+
+
+@pytest.mark.parametrize("case", ["none", "outer", "inner", "ball"])
+def test_simulated_unsw_signals_get_the_right_verdict(one_second, ball_three_seconds, freqs, case):
+    x = ball_three_seconds["ball"] if case == "ball" else one_second[case]
+    g = jg.rig("unsw").blocks[BLOCK].geometry
+    d = jg.diagnose(x, FS, g, freqs["shaft"], estimate_speed=False)
+    assert d.verdict == case, (d.scores, d.band_hz)
