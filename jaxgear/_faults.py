@@ -24,6 +24,7 @@ from jaxtyping import Array, Float, Int
 
 from ._errors import ParameterError
 from ._geometry import BearingGeometry, check_value
+from ._slip import catmull_rom
 
 KINDS = {"none": 0, "outer": 1, "inner": 2, "ball": 3, "extended_outer": 4, "extended_inner": 5}
 #: Knots of the random roughness profile of an extended fault.
@@ -251,12 +252,7 @@ def _extended(kind, angle, edge, width, depth, rough, g, phi, shaft_angle):
     k = jnp.clip(jnp.floor(x).astype(int), 0, n - 2)
     t = x - k.astype(x.dtype)
     p = [rough[jnp.clip(k + i, 0, n - 1)] for i in (-1, 0, 1, 2)]
-    r = 0.5 * (
-        2.0 * p[1]
-        + (p[2] - p[0]) * t
-        + (2 * p[0] - 5 * p[1] + 4 * p[2] - p[3]) * t**2
-        + (3 * p[1] - p[0] - 3 * p[2] + p[3]) * t**3
-    )
+    r = catmull_rom(*p, t)
     loss = depth * jnp.clip(r, 0.0, 1.0) * profile(u, half, edge)
     return jnp.where(kind >= 4, loss, 0.0)
 

@@ -16,28 +16,26 @@ import jax.numpy as jnp
 import numpy as np
 
 
-def spectral_kurtosis(x, fs: float, nperseg: int = 256, overlap: float = 0.75):
-    """STFT-based spectral kurtosis; returns (frequencies [Hz], SK) (JAX, jit-safe)."""
+def _stft_power(x, nperseg: int, overlap: float):
+    """|STFT|^2 with a Hann window: (segment start indices, power (segments, bins))."""
     x = jnp.asarray(x)
     step = max(1, int(nperseg * (1 - overlap)))
-    n_seg = 1 + (x.shape[-1] - nperseg) // step
-    idx = np.arange(n_seg)[:, None] * step + np.arange(nperseg)[None, :]
-    win = np.hanning(nperseg)
-    spec = jnp.abs(jnp.fft.rfft(x[idx] * win, axis=-1)) ** 2
+    starts = np.arange(1 + (x.shape[-1] - nperseg) // step) * step
+    idx = starts[:, None] + np.arange(nperseg)[None, :]
+    return starts, jnp.abs(jnp.fft.rfft(x[idx] * np.hanning(nperseg), axis=-1)) ** 2
+
+
+def spectral_kurtosis(x, fs: float, nperseg: int = 256, overlap: float = 0.75):
+    """STFT-based spectral kurtosis; returns (frequencies [Hz], SK) (JAX, jit-safe)."""
+    _, spec = _stft_power(x, nperseg, overlap)
     sk = jnp.mean(spec**2, axis=0) / jnp.mean(spec, axis=0) ** 2 - 2.0
     return np.fft.rfftfreq(nperseg, 1.0 / fs), sk
 
 
 def spectrogram(x, fs: float, nperseg: int = 256, overlap: float = 0.75):
     """Power spectrogram |STFT|^2 (Hann); returns (times [s], frequencies [Hz], S)."""
-    x = jnp.asarray(x)
-    step = max(1, int(nperseg * (1 - overlap)))
-    n_seg = 1 + (x.shape[-1] - nperseg) // step
-    idx = np.arange(n_seg)[:, None] * step + np.arange(nperseg)[None, :]
-    win = np.hanning(nperseg)
-    s = jnp.abs(jnp.fft.rfft(x[idx] * win, axis=-1)) ** 2
-    t = (np.arange(n_seg) * step + nperseg / 2) / fs
-    return t, np.fft.rfftfreq(nperseg, 1.0 / fs), s
+    starts, s = _stft_power(x, nperseg, overlap)
+    return (starts + nperseg / 2) / fs, np.fft.rfftfreq(nperseg, 1.0 / fs), s
 
 
 @dataclasses.dataclass(frozen=True)

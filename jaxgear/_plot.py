@@ -16,6 +16,33 @@ LINE_STYLES = {
 }
 
 
+def _ses_panel(ax, x, fs, band, freqs: FaultFrequencies, sidebands: bool = False):
+    """SES of ``band`` with fundamentals (solid), harmonics (dotted) and, optionally,
+    the BPFI +- shaft and 2xBSF +- FTF sidebands (dashed)."""
+    fe, s = squared_envelope_spectrum(np.asarray(x), fs, band)
+    d = freqs.as_dict()
+    fmax = min(fe[-1], 3.3 * max(d["bpfi"], d["2xbsf"]))
+    keep = fe <= fmax
+    ax.plot(fe[keep], np.asarray(s)[keep], lw=0.7, color="k")
+    for key, (label, color) in LINE_STYLES.items():
+        for h in (1, 2, 3):
+            if h * d[key] <= fmax:
+                ax.axvline(
+                    h * d[key],
+                    color=color,
+                    ls="-" if h == 1 else ":",
+                    lw=0.9,
+                    alpha=0.8,
+                    label=label if h == 1 else None,
+                )
+    if sidebands:
+        for side in (-1, 1):
+            ax.axvline(d["bpfi"] + side * d["shaft"], color="tab:blue", ls="--", lw=0.6)
+            ax.axvline(d["2xbsf"] + side * d["ftf"], color="tab:green", ls="--", lw=0.6)
+    ax.set(xlabel="frequency [Hz]", ylabel="squared envelope spectrum")
+    ax.legend(loc="upper right", ncol=5, fontsize=8)
+
+
 def plot_signal(accel, fs: float, freqs: FaultFrequencies, band, path: str, title: str = ""):
     """Save a 3-panel figure: time signal, PSD (dB), SES of ``band`` with fault lines.
 
@@ -42,28 +69,9 @@ def plot_signal(accel, fs: float, freqs: FaultFrequencies, band, path: str, titl
     )
     ax[1].set(xlabel="frequency [kHz]", ylabel="PSD [dB re 1 (m/s$^2$)$^2$/Hz]")
     ax[1].legend(loc="upper right")
-    fe, s = squared_envelope_spectrum(x, fs, band)
     d = freqs.as_dict()
-    fmax = min(fe[-1], 3.2 * max(d["bpfi"], d["2xbsf"]))
-    keep = fe <= fmax
-    ax[2].plot(fe[keep], np.asarray(s)[keep], lw=0.7, color="k")
-    for key, (label, color) in LINE_STYLES.items():
-        for h in (1, 2, 3):
-            if h * d[key] <= fmax:
-                ax[2].axvline(
-                    h * d[key],
-                    color=color,
-                    ls="--",
-                    lw=0.8,
-                    alpha=0.8,
-                    label=label if h == 1 else None,
-                )
-    ax[2].set(
-        xlabel="frequency [Hz]",
-        ylabel="squared envelope spectrum",
-        title=f"SES of {band[0]:.0f}-{band[1]:.0f} Hz, shaft {d['shaft']:.2f} Hz",
-    )
-    ax[2].legend(loc="upper right", ncol=5, fontsize=8)
+    _ses_panel(ax[2], x, fs, band, freqs)
+    ax[2].set(title=f"SES of {band[0]:.0f}-{band[1]:.0f} Hz, shaft {d['shaft']:.2f} Hz")
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -104,30 +112,8 @@ def plot_diagnosis(
     ax[1].axvspan(lo / 1e3, hi / 1e3, color="tab:orange", alpha=0.15, label="chosen band")
     ax[1].set(xlabel="frequency [kHz]", ylabel="PSD [dB]")
     ax[1].legend(loc="upper right")
-    fe, s = squared_envelope_spectrum(np.asarray(x), fs, diagnosis.band_hz)
-    d = freqs.as_dict()
-    fmax = min(fe[-1], 3.3 * max(d["bpfi"], d["2xbsf"]))
-    keep = fe <= fmax
-    ax[2].plot(fe[keep], np.asarray(s)[keep], lw=0.7, color="k")
-    for key, (label, color) in LINE_STYLES.items():
-        for h in (1, 2, 3):
-            if h * d[key] <= fmax:
-                ax[2].axvline(
-                    h * d[key],
-                    color=color,
-                    ls="-" if h == 1 else ":",
-                    lw=0.9,
-                    label=label if h == 1 else None,
-                )
-    for side in (-1, 1):
-        ax[2].axvline(d["bpfi"] + side * d["shaft"], color="tab:blue", ls="--", lw=0.6)
-        ax[2].axvline(d["2xbsf"] + side * d["ftf"], color="tab:green", ls="--", lw=0.6)
-    ax[2].set(
-        xlabel="frequency [Hz]",
-        ylabel="SES",
-        title=f"verdict: {diagnosis.verdict} (margin {diagnosis.margin_db:.1f} dB)",
-    )
-    ax[2].legend(loc="upper right", ncol=5, fontsize=8)
+    _ses_panel(ax[2], x, fs, diagnosis.band_hz, freqs, sidebands=True)
+    ax[2].set(title=f"verdict: {diagnosis.verdict} (margin {diagnosis.margin_db:.1f} dB)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -47,11 +47,14 @@ def slip_angles(pattern: SlipPattern, fraction, cage_angle) -> Float[Array, " ba
     # knots k-1 .. k+2 from the periodic sequence, as one contiguous slice
     padded = jnp.concatenate([pattern.knots[-1:], pattern.knots, pattern.knots[:2]])
     p = jax.lax.dynamic_slice_in_dim(padded, k, 4)
-    # Catmull-Rom: C1, passes through the knots
-    value = 0.5 * (
-        2.0 * p[1]
-        + (p[2] - p[0]) * s
-        + (2.0 * p[0] - 5.0 * p[1] + 4.0 * p[2] - p[3]) * s**2
-        + (3.0 * p[1] - p[0] - 3.0 * p[2] + p[3]) * s**3
+    return fraction * (2.0 * jnp.pi / n) * catmull_rom(p[0], p[1], p[2], p[3], s)
+
+
+def catmull_rom(p0, p1, p2, p3, s):
+    """Catmull-Rom spline between knots p1 and p2 at s in [0, 1): C1, through the knots."""
+    return 0.5 * (
+        2.0 * p1
+        + (p2 - p0) * s
+        + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * s**2
+        + (3.0 * p1 - p0 - 3.0 * p2 + p3) * s**3
     )
-    return fraction * (2.0 * jnp.pi / n) * value

@@ -160,3 +160,21 @@ def test_cli_diagnose_writes_json(data_dir, tmp_path, capsys):
     assert main(["diagnose", str(tmp_path / "missing.mat")]) == 2
     assert main(["diagnose", str(path), "--geometry", "9,7.94"]) == 2
     assert "jaxgear: error:" in capsys.readouterr().err
+
+
+def test_prewhitening_flattens_the_spectrum_and_orders_scale():
+    from jaxgear._diagnostics import orders, prewhiten
+
+    x = np.convolve(np.random.default_rng(4).normal(size=4096), [1.0, 0.9, 0.5], mode="same")
+    mag = np.abs(np.fft.fft(prewhiten(x)))
+    assert np.allclose(mag[1:], mag[1], rtol=1e-9)  # unit magnitude at every frequency
+    np.testing.assert_allclose(orders([29.95, 107.36], 29.95), [1.0, 3.5847], rtol=1e-4)
+
+
+def test_psd_comparison_plot(tmp_path):
+    from jaxgear._plot import plot_psd_comparison
+
+    rng = np.random.default_rng(5)
+    plot_psd_comparison(rng.normal(size=8192), 2 * rng.normal(size=8192), 10000.0,
+                        str(tmp_path / "c.png"), labels=("healthy", "faulty"))
+    assert (tmp_path / "c.png").stat().st_size > 10_000
