@@ -19,8 +19,16 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
-from ._errors import ParameterError
-from ._rig import LinearSystem, Rig, assemble, bearing_forces, dof_index, mesh_forces
+from ._errors import ParameterError, SimulationError
+from ._rig import (
+    LinearSystem,
+    Rig,
+    assemble,
+    bearing_forces,
+    dof_index,
+    mesh_forces,
+    validate_rig,
+)
 from ._slip import SlipPattern, draw_slip
 from ._solver import RK4
 
@@ -281,8 +289,6 @@ def simulate(
         ParameterError: bad input (named).
         SimulationError: the solve failed or gave non-finite values.
     """
-    from ._rig import validate_rig  # local: keeps the import graph one-way
-
     validate_rig(rig)
     index = dof_index(rig)
     for c in channels:
@@ -295,8 +301,6 @@ def simulate(
     acc, ok = run(rig, jax.random.key(seed), jnp.asarray(dt_used), plan)
     acc = np.asarray(acc)
     if not bool(ok):
-        from ._errors import SimulationError
-
         raise SimulationError(
             "simulation failed or produced non-finite values: the step "
             f"dt={dt_used:.3g} s is probably too large for the contact stiffness, or a "

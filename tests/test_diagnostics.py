@@ -175,6 +175,11 @@ def test_psd_comparison_plot(tmp_path):
     from jaxgear._plot import plot_psd_comparison
 
     rng = np.random.default_rng(5)
-    plot_psd_comparison(rng.normal(size=8192), 2 * rng.normal(size=8192), 10000.0,
-                        str(tmp_path / "c.png"), labels=("healthy", "faulty"))
+    plot_psd_comparison(
+        rng.normal(size=8192),
+        2 * rng.normal(size=8192),
+        10000.0,
+        str(tmp_path / "c.png"),
+        labels=("healthy", "faulty"),
+    )
     assert (tmp_path / "c.png").stat().st_size > 10_000

@@ -37,18 +37,7 @@ def test_profile_shape():
 
 def _loss_over_time(kind, width, t, g, shaft_hz=10.0, **kw):
     """Loss of contact of every ball at times t, no slip: shape (time, balls)."""
-    import jax
-
-    from jaxgear._kinematics import cage_ratio, spin_ratio
-
-    f = jg.fault(kind, width, **kw)
-    ws = 2 * np.pi * shaft_hz
-
-    def at(ti):
-        phi = 2 * jnp.pi * jnp.arange(g.n_balls, dtype=float) / g.n_balls + cage_ratio(g) * ws * ti
-        return contact_loss(f, g, phi, ws * ti, spin_ratio(g) * ws * ti)
-
-    return np.asarray(jax.jit(jax.vmap(at))(jnp.asarray(t)))
+    return _loss_fault_over_time(jg.fault(kind, width, **kw), t, g, shaft_hz)
 
 
 @pytest.mark.parametrize("kind", ["outer", "inner", "ball"])
@@ -129,6 +118,7 @@ def test_extended_fault_is_a_rough_arc_drawn_from_a_seed():
 
 
 def _loss_fault_over_time(f, t, g, shaft_hz=10.0):
+    """Loss of contact of every ball under fault ``f`` at times t, no slip."""
     import jax
 
     from jaxgear._kinematics import cage_ratio, spin_ratio
