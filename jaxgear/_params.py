@@ -63,6 +63,8 @@ UNITS = {
     "gravity": "m/s^2",
     "cage_angle0": "rad",
     "load_torque": "N m",
+    "force_psd": "N^2/Hz (one-sided, per bearing and axis)",
+    "force_band": "Hz (0: no random excitation)",
     "damping": "N s/m",
     "ste_amplitude": "m (static transmission error at the mesh frequency)",
     "fault_tooth": "pinion tooth index",
@@ -72,8 +74,24 @@ UNITS = {
     "crack_ratio": "fraction of the tooth pair stiffness lost",
 }
 
-#: Fields that parameter identification may train (issue: identification).
+#: Bearing-block fields that parameter identification trains by default.
 FITTABLE = ("ped_kx", "ped_ky", "ped_cx", "ped_cy", "res_k", "res_c", "bear_c")
+
+
+def fittable_paths(rig: Rig) -> tuple[str, ...]:
+    """The default identifiable parameters of a rig, as dotted paths.
+
+    Every bearing block's pedestal and resonator stiffness and damping (`FITTABLE`)
+    and, where the rig has them, the casing modes' stiffness and damping to ground,
+    and the level of the random bearing excitation when it is on.
+    """
+    paths = [f"blocks.{b}.{f}" for b in rig.blocks for f in FITTABLE]
+    if rig.operating.force_band > 0:
+        paths.append("operating.force_psd")
+    for name in rig.links:
+        if name.startswith("casing_") and name.endswith("_ground"):
+            paths += [f"links.{name}.k", f"links.{name}.c"]
+    return tuple(paths)
 
 _SKIP = {"name", "a", "b", "dof", "sensor", "table", "torque_dofs"}  # topology, derived data
 # gear geometry fixes the tabulated mesh stiffness: changing it means a new rig
@@ -225,7 +243,7 @@ def to_toml(rig: Rig, *, only=None) -> str:
     """The parameter tree as TOML, each value commented with unit and provenance.
 
     Args:
-        only: field names to keep (e.g. `FITTABLE`); default all.
+        only: dotted paths to keep (e.g. `fittable_paths(rig)`); default all.
     """
     lines = [
         f"# jaxgear parameters, rig {rig.name!r}; SI units. Tags: [S] stated in a source,",
@@ -236,7 +254,7 @@ def to_toml(rig: Rig, *, only=None) -> str:
     table = None
     for path, value in flatten(rig):
         head, _, field = path.rpartition(".")
-        if only is not None and field not in only:
+        if only is not None and path not in only:
             continue
         if head != table:
             lines += ["", f"[{head}]"]

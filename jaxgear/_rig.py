@@ -7,6 +7,8 @@ graph into a DOF table and matrices; `forces` adds the nonlinear bearing contact
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
@@ -33,12 +35,17 @@ class Operating(eqx.Module):
         gravity: gravitational acceleration along -y [m/s^2].
         cage_angle0: cage angle phi_0 at t = 0 [rad] (eq 4).
         load_torque: torque of the load on the output shaft [N m] (gear rigs).
+        force_psd: one-sided PSD of the broadband random force at each bearing
+            [N^2/Hz] (`jaxgear._excitation`; [A], off by default).
+        force_band: its bandwidth [Hz] (static; 0, the default, removes it).
     """
 
     shaft_hz: Float[Array, ""] = eqx.field(converter=_arr)
     gravity: Float[Array, ""] = eqx.field(converter=_arr, default=9.81)
     cage_angle0: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
     load_torque: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
+    force_psd: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
+    force_band: float = eqx.field(static=True, default=0.0)
 
 
 class Rig(eqx.Module):
@@ -169,6 +176,10 @@ def validate_rig(rig: Rig) -> None:
         raise ParameterError(f"sensor {rig.sensor!r} is not a DOF of rig {rig.name!r}")
     check_value("operating.shaft_hz", rig.operating.shaft_hz, positive=True)
     check_value("operating.gravity", rig.operating.gravity)
+    check_value("operating.force_psd", rig.operating.force_psd, nonneg=True)
+    band = rig.operating.force_band
+    if not (isinstance(band, (int, float)) and math.isfinite(band) and band >= 0):
+        raise ParameterError(f"operating.force_band must be >= 0 [Hz], got {band!r}")
     for name, b in rig.blocks.items():
         validate_geometry(b.geometry)
         validate_fault(b.fault, b.geometry, f"blocks.{name}.fault")

@@ -99,6 +99,8 @@ def mfpt_rig() -> Rig:
 _OPERATING = {
     "operating.gravity": "[S] standard gravity",
     "operating.cage_angle0": "[A] cage angle at t = 0",
+    "operating.force_psd": "[A] broadband bearing excitation, off by default",
+    "operating.force_band": "[A] its bandwidth; 0 = off (default)",
 }
 _LINKS = {
     "links.shaft_x.k": "[A] shaft bending stiffness between the bearings",

@@ -20,6 +20,7 @@ import optimistix as optx
 from jaxtyping import Array, Float
 
 from ._errors import ParameterError, SimulationError
+from ._excitation import draw_excitation, excitation_force
 from ._rig import (
     LinearSystem,
     Rig,
@@ -48,6 +49,7 @@ class Plan:
     n_sub: int  # integration steps per output sample
     n_out: int  # output samples
     channels: tuple[str, ...]  # DOFs whose acceleration is saved
+    dt: float = 0.0  # integration step [s] the counts were made for
 
     @property
     def n_pad(self) -> int:
@@ -89,16 +91,23 @@ def make_plan(
     dt_used = 1.0 / (fs * n_sub)
     # the filter needs FIR_HALF samples before the record: settling covers them
     n_settle = max(int(round(settle / dt_used)), FIR_HALF * n_sub if n_sub > 1 else 1)
-    return Plan(n_settle, n_sub, n_out, tuple(channels)), dt_used
+    return Plan(n_settle, n_sub, n_out, tuple(channels), dt_used), dt_used
 
 
 def vector_field(t, y, args):
-    """Equations of motion M a = F_static - K q - C v + F_bearing(t, q) (pure)."""
+    """Equations of motion M a = F_static - K q - C v + F_bearing(t, q) + F_mesh
+    (+ the random bearing excitation, when ``args`` carries it) (pure)."""
     q, v = y
-    rig, slips, lin, index = args
+    rig, slips, lin, index = args[:4]
     f = lin.f_static - lin.k @ q - lin.c @ v + bearing_forces(rig, t, q, slips, index)
     if rig.meshes:
         f = f + mesh_forces(rig, t, q, v, index)
+    if len(args) > 4 and args[4] is not None:
+        fe = excitation_force(args[4], t)
+        for j, name in enumerate(rig.blocks):
+            for a, ax in enumerate("xy"):
+                f = f.at[index[f"{name}.shaft_{ax}"]].add(fe[j, a])
+                f = f.at[index[f"{name}.ped_{ax}"]].add(-fe[j, a])
     return v, f / lin.mass
 
 
@@ -178,7 +187,7 @@ def _decimate(x: Float[Array, " n"], n_sub: int) -> Float[Array, " m"]:
     return jax.scipy.signal.fftconvolve(x, h, mode="valid")[::n_sub]
 
 
-def trajectory(rig: Rig, slip_key, dt, plan: Plan):
+def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
     """Sensor accelerations of one run (pure; jit and vmap it).
 
     Args:
@@ -186,6 +195,9 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan):
         slip_key: PRNG key for ball slip.
         dt: integration step [s].
         plan: static step counts and channels (`make_plan`).
+        adjoint: how diffrax differentiates the solve; default
+            ``diffrax.RecursiveCheckpointAdjoint()`` (reverse mode: `jax.grad`);
+            ``diffrax.ForwardMode()`` for forward mode (`jax.jvp`, `jax.jacfwd`).
 
     Returns:
         (accel, ok): accelerations [m/s^2], shape (n_out, channels), and a flag that
@@ -196,7 +208,17 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan):
     index = dof_index(rig)
     q0, eq_ok = static_equilibrium(rig, slips, lin)
     sel = np.array([index[c] for c in plan.channels])
-    args = (rig, slips, lin, index)
+    op = rig.operating
+    if op.force_band > 0 and plan.dt <= 0:
+        raise ParameterError("the random excitation needs a Plan from make_plan (plan.dt)")
+    exc = draw_excitation(
+        jax.random.fold_in(slip_key, 1),  # slips use the key itself: independent draws
+        op.force_psd,
+        op.force_band,
+        plan.dt * (plan.n_steps + 1),
+        len(rig.blocks),
+    )
+    args = (rig, slips, lin, index, exc)
     contact_dofs = {
         index[f"{name}.{part}_{ax}"]
         for name in rig.blocks
@@ -225,6 +247,7 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan):
         saveat=diffrax.SaveAt(steps=True, fn=save),
         max_steps=plan.n_steps,
         throw=False,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
     # saved values are at step ends: row i is t = (i + 1) dt
     acc = sol.ys[plan.n_settle - plan.n_pad - 1 : plan.n_steps - 1]

@@ -122,6 +122,8 @@ def unsw_provenance() -> dict[str, str]:
         "operating.load_torque": "[A] load torque",
         "operating.gravity": "[S] standard gravity",
         "operating.cage_angle0": "[A]",
+        "operating.force_psd": "[A] broadband bearing excitation, off by default",
+        "operating.force_band": "[A] its bandwidth; 0 = off (default)",
     }
     for name in ("in_a", "in_b", "out_a", "out_b"):
         b = f"blocks.{name}"
