@@ -1,4 +1,4 @@
-"""The ``jaxgear`` command line: simulate, params, dofs.
+"""The ``jaxgear`` command line: simulate, params, dofs, diagnose, fit, dataset.
 
 User errors exit with status 2 and one line on stderr, never a traceback. All work
 runs inside ``jax.enable_x64(True)`` (float64 is the default precision) without
@@ -56,7 +56,9 @@ def _parser() -> argparse.ArgumentParser:
 
     q = sub.add_parser("params", help="print a rig's parameters as TOML")
     q.add_argument("--rig", default="unsw")
-    q.add_argument("--fittable", action="store_true", help="only the identifiable parameters")
+    q.add_argument(
+        "--fittable", action="store_true", help="only what `jaxgear fit` trains by default"
+    )
 
     g = sub.add_parser("diagnose", help="diagnose a bearing from a recording (SK band, SES)")
     g.add_argument("file", help=".mat (CWRU, MFPT), .npz (jaxgear), .npy/.csv/.wav (with --fs)")
@@ -84,6 +86,13 @@ def _parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("dofs", help="print a rig's DOF table")
     d.add_argument("--rig", default="unsw")
+    # subcommands defined beside the code they drive; each sets ``handler``
+    from identification._cli import add_parser as add_fit_parser
+
+    from ._dataset_cli import add_parser as add_dataset_parser
+
+    add_fit_parser(sub)
+    add_dataset_parser(sub)
     return p
 
 
@@ -178,9 +187,10 @@ def _simulate(a) -> None:
 
 def _params(a) -> None:
     import jaxgear as jg
-    from jaxgear._params import FITTABLE
+    from jaxgear._params import fittable_paths
 
-    print(jg.to_toml(jg.rig(a.rig), only=FITTABLE if a.fittable else None), end="")
+    rig = jg.rig(a.rig)
+    print(jg.to_toml(rig, only=fittable_paths(rig) if a.fittable else None), end="")
 
 
 def _diagnose(a) -> None:
@@ -265,7 +275,8 @@ def main(argv=None) -> int:
                 "dofs": _dofs,
                 "diagnose": _diagnose,
             }
-            commands[args.command](args)
+            handler = getattr(args, "handler", None) or commands[args.command]
+            handler(args)
     except JaxgearError as e:
         print(f"jaxgear: error: {e}", file=sys.stderr)
         return 2

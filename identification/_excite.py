@@ -1,0 +1,51 @@
+"""Turning on the broadband bearing excitation and setting its level from a target.
+
+A healthy rig of the seed's model is excited only by ball passes (and the mesh),
+which leave its resonances nearly silent; measured healthy records are not. A fit
+to a measured spectrum therefore runs with the random bearing force of
+`jaxgear._excitation` on ([A]: flat force spectrum up to ``band``), whose level
+`calibrate_excitation` sets so that the simulated and measured PSDs have the same
+mean level in dB over the fit band. The level is then usually fitted too.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxgear._params import set_path
+from jaxgear._rig import Rig
+from jaxgear._simulate import DEFAULT_DT, DEFAULT_SETTLE, make_plan, run
+
+from ._losses import SpectralTarget, _psd_db
+
+
+def with_excitation(rig: Rig, band: float, psd: float = 1.0) -> Rig:
+    """The rig with a random bearing force of one-sided PSD ``psd`` [N^2/Hz] up to
+    ``band`` [Hz] (see `jaxgear._excitation`)."""
+    rig = set_path(rig, "operating.force_band", float(band))
+    return set_path(rig, "operating.force_psd", float(psd))
+
+
+def calibrate_excitation(
+    rig: Rig,
+    target: SpectralTarget,
+    *,
+    duration: float = 0.1,
+    seed: int = 0,
+    dt: float = DEFAULT_DT,
+    settle: float = DEFAULT_SETTLE,
+) -> Rig:
+    """The rig with ``operating.force_psd`` scaled so that its mean log-PSD over the
+    target's band equals the measured one (one simulation; the response is linear
+    in the force where the excitation dominates)."""
+    plan, dt_used = make_plan(duration, target.fs, dt=dt, settle=settle, channels=(rig.sensor,))
+    acc, ok = run(rig, jax.random.key(seed), jnp.asarray(dt_used), plan)
+    if not bool(ok):
+        return rig
+    n = target.nperseg[0]
+    _, db = _psd_db(acc[:, 0], target.fs, min(n, acc.shape[0]))
+    gap = float(np.mean(target.psd_db[0]) - np.mean(np.asarray(db)[target.masks[0]]))
+    psd = float(np.asarray(rig.operating.force_psd)) * 10.0 ** (gap / 10.0)
+    return set_path(rig, "operating.force_psd", psd)
