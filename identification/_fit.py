@@ -217,6 +217,7 @@ def fit(
     target: SpectralTarget,
     *,
     space: ParamSpace,
+    start=None,
     method: str = "adam",
     steps: int = 100,
     duration: float = 0.25,
@@ -242,6 +243,9 @@ def fit(
             (speed, load, faults) should be the measured one's.
         target: measured spectra and loss settings (`make_target`).
         space: trained parameters and their search box (`param_space`).
+        start: starting values [SI] of ``space.paths`` (default: the space's reference
+            values). A new start with the same space and target reuses the compiled
+            programs.
         method: "adam" (gradient descent with optax) or "lm" (Levenberg-Marquardt).
         steps: most optimisation steps (LM: iterations).
         duration: simulated duration per seed and step [s].
@@ -287,7 +291,10 @@ def fit(
     t_start = time.perf_counter()
     fixed = _keys(seed, 0, seeds)  # the seeds of the start/final evaluations (and LM)
 
-    theta = jnp.zeros(space.size)
+    theta0 = jnp.zeros(space.size) if start is None else jnp.asarray(space.theta(start))
+    if not bool(jnp.all(jnp.isfinite(theta0))):
+        raise ParameterError("start values must be positive and finite")
+    theta = space.clip(theta0)
     history: list[float] = []
     step0 = 0
     ckpt = pathlib.Path(checkpoint) if checkpoint is not None else None
@@ -303,7 +310,7 @@ def fit(
             treedef = jax.tree.structure(opt_state)
             opt_state = jax.tree.unflatten(treedef, [jnp.asarray(v) for v in st["opt_leaves"]])
 
-    initial_loss, ok0 = _loss(problem, jnp.zeros(space.size), fixed)
+    initial_loss, ok0 = _loss(problem, theta0, fixed)
     if not bool(ok0) or not np.isfinite(float(initial_loss)):
         raise SimulationError("the starting rig does not simulate (non-finite or failed solve)")
     initial_loss = float(initial_loss)
@@ -405,7 +412,7 @@ def fit(
     return FitResult(
         rig=out,
         paths=space.paths,
-        initial=space.reference.copy(),
+        initial=space.values(theta0),
         fitted=fitted,
         std=rel_std * fitted,
         rel_std=rel_std,

@@ -37,12 +37,12 @@ from jaxgear._spectra import squared_envelope_spectrum, welch_psd
 _TINY = 1e-300  # PSD floor before the log (float64)
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # hashed by identity: static in jit
 class SpectralTarget:
     """What a fit matches: the measured spectra and the loss settings.
 
-    Build with `make_target`; fields are static (numpy) so a target can be closed
-    over by a jitted loss.
+    Build with `make_target`. A target is static in the jitted loss and compares by
+    identity: reuse the same object and the compiled programs are reused.
     """
 
     fs: float

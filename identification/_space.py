@@ -45,7 +45,7 @@ def kind_of(path: str) -> str:
     return "other"
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # hashed by identity: static in jit
 class ParamSpace:
     """Trained parameters of a rig, in log coordinates about reference values.
 
@@ -76,9 +76,14 @@ class ParamSpace:
         lo, hi = np.log(self.lower / self.reference), np.log(self.upper / self.reference)
         return jnp.clip(theta, lo, hi)
 
-    def apply(self, rig: Rig, theta) -> Rig:
-        """The rig with the trained values set from theta (traceable: jit/grad it)."""
-        vals = jnp.asarray(self.reference) * jnp.exp(theta)
+    def apply(self, rig: Rig, theta, reference=None) -> Rig:
+        """The rig with the trained values set from theta (traceable: jit/grad it).
+
+        ``reference`` (default ``self.reference``) may be a traced array, so one
+        compiled program serves any starting point.
+        """
+        ref = self.reference if reference is None else reference
+        vals = jnp.asarray(ref) * jnp.exp(theta)
         for i, p in enumerate(self.paths):
             old = _where(p)(rig)
             rig = eqx.tree_at(_where(p), rig, jnp.broadcast_to(vals[i], jnp.shape(old)))

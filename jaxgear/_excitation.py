@@ -61,7 +61,7 @@ def draw_excitation(key, force_psd, force_band: float, t_end: float, n_blocks: i
 def excitation_force(exc: Excitation, t) -> Float[Array, "blocks 2"]:
     """Force [N] on each block's shaft (x, y) at time t; the pedestal takes minus it."""
     u = t / exc.spacing + 1.0
-    k = jnp.clip(jnp.floor(u).astype(int), 1, exc.knots.shape[0] - 3)
-    s = u - k
-    p = jax.lax.dynamic_slice_in_dim(exc.knots, k - 1, 4)
+    kf = jnp.clip(jnp.floor(u), 1.0, exc.knots.shape[0] - 3.0)
+    s = u - kf
+    p = jax.lax.dynamic_slice_in_dim(exc.knots, kf.astype(int) - 1, 4)
     return exc.scale * catmull_rom(p[0], p[1], p[2], p[3], s)

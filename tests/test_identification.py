@@ -1,0 +1,239 @@
+"""Parameter identification: losses, gradients, synthetic recovery, checkpoints, errors.
+
+Oracles: central finite differences for the gradients; known parameters for the
+recovery (the "measured" signal is simulated from them with other slip and noise
+seeds, and the fit starts from every parameter perturbed by a random factor in
+[0.5, 2]). CI-sized: short simulations; the full-size figures are in the issue note
+(`python benchmarks/identification.py`).
+"""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import identification as idf
+import jaxgear as jg
+from identification import _fit
+from identification._excite import with_excitation
+from jaxgear._excitation import draw_excitation, excitation_force
+from jaxgear._params import get_path, load_config
+
+FS = 48000.0
+BAND = (500.0, 20000.0)
+NPERSEG = 512
+DUR, SEEDS = 0.05, 2  # simulated seconds per seed, seeds per step (CI-sized)
+TOL = {"stiffness": 0.03, "damping": 0.10, "other": 0.10}  # the issue's criteria
+
+
+def _perturbed(rig, paths, seed):
+    """Starting values: each true value times a random factor in [0.5, 2]."""
+    rng = np.random.default_rng(seed)
+    true = np.array([float(np.asarray(get_path(rig, p))) for p in paths])
+    return true, true * np.exp(rng.uniform(np.log(0.5), np.log(2.0), len(paths)))
+
+
+def _check_recovery(res, true):
+    ident = [i for i, s in enumerate(res.status) if s == "identified"]
+    for i in ident:
+        kind = idf._space.kind_of(res.paths[i])
+        err = abs(res.fitted[i] / true[i] - 1)
+        assert err < TOL[kind], (res.paths[i], res.fitted[i] / true[i], res.rel_std[i])
+    return {res.paths[i] for i in ident}
+
+
+# --- cheap checks ----------------------------------------------------------------
+
+
+def test_excitation_force_spectrum_is_flat_to_its_band():
+    """The spline through Gaussian knots has the nominal one-sided PSD below the band."""
+    import scipy.signal
+
+    psd, band = 2.0, 4000.0
+    exc = draw_excitation(jax.random.key(3), jnp.asarray(psd), band, 8.0, 1)
+    t = jnp.arange(int(8.0 * 40000), dtype=float) / 40000.0
+    f = np.asarray(jax.vmap(lambda s: excitation_force(exc, s))(t)[:, 0, 0])
+    fr, p = scipy.signal.welch(f, 40000.0, nperseg=2048)
+    inband = (fr > 50) & (fr < band)
+    db = 10 * np.log10(p[inband] / psd)
+    assert abs(np.mean(db)) < 0.3 and np.max(np.abs(db)) < 1.5
+    assert 10 * np.log10(p[np.argmin(abs(fr - 3 * band))] / psd) < -20  # it is band-limited
+
+
+def test_bad_input_is_named():
+    rig = jg.rig("cwru")
+    x = np.random.default_rng(0).normal(size=48000)
+    with pytest.raises(jg.ParameterError, match="did you mean blocks.de.res_k"):
+        idf.param_space(rig, ["blocks.de.res_kk"])
+    with pytest.raises(jg.ParameterError, match="band"):
+        idf.make_target(x, FS, band=(100.0, 30000.0))
+    with pytest.raises(jg.ParameterError, match="band"):
+        idf.make_target(x, FS, band=(-5.0, 1000.0))
+    with pytest.raises(jg.ParameterError, match="Welch segments needs"):
+        idf.make_target(x[:4000], FS, nperseg=4096)
+    with pytest.raises(jg.ParameterError, match="only positive"):
+        idf.param_space(rig, ["operating.force_psd"])  # 0: the excitation is off
+    with pytest.raises(jg.ParameterError, match="twice"):
+        idf.param_space(rig, ["blocks.de.res_k", "blocks.de.res_k"])
+    target = idf.make_target(x, FS)
+    space = idf.param_space(rig, ["blocks.de.res_k"])
+    with pytest.raises(jg.ParameterError, match="method"):
+        idf.fit(rig, target, space=space, method="bfgs")
+    with pytest.raises(jg.ParameterError, match="fewer than nperseg"):
+        idf.fit(rig, target, space=space, duration=0.005)
+
+
+def test_default_fittable_sets():
+    unsw = idf.fittable_paths(jg.rig("unsw"))
+    for b in ("in_a", "in_b", "out_a", "out_b"):
+        for f in ("ped_ky", "ped_cy", "res_k", "res_c", "bear_c"):
+            assert f"blocks.{b}.{f}" in unsw
+    assert {"links.casing_1_ground.k", "links.casing_1_ground.c"} <= set(unsw)
+    assert "operating.force_psd" in idf.fittable_paths(with_excitation(jg.rig("cwru"), 2e4))
+
+
+def test_losses_zero_for_identical_spectra_and_free_gain_ignores_level():
+    x = np.random.default_rng(1).normal(size=(2, 24000))
+    t = idf.make_target(x[0], FS, nperseg=256)
+    assert float(idf.loss(x[0], t)) < 1e-20
+    assert float(idf.loss(x[1], t)) > 0.05  # another realisation differs
+    tg = idf.make_target(x[0], FS, nperseg=256, free_gain=True)
+    assert float(idf.loss(10.0 * x[0], tg)) < 1e-18
+    assert float(idf.loss(10.0 * x[0], t)) == pytest.approx(400.0, rel=1e-9)  # 20 dB
+
+
+# --- CWRU: one problem, compiled once, serves the gradient, LM and Adam tests ------
+
+
+@pytest.fixture(scope="module")
+def cwru_case():
+    true_rig = with_excitation(jg.rig("cwru"), 20000.0, 1e-4)
+    sig = jg.simulate(true_rig, duration=1.0, fs=FS, seed=101, noise_std=1e-3, noise_seed=7)
+    target = idf.make_target(sig.accel, FS, band=BAND, nperseg=NPERSEG, noise_std=1e-3)
+    paths = [
+        "blocks.de.ped_ky",
+        "blocks.de.ped_cy",
+        "blocks.de.res_k",
+        "blocks.de.res_c",
+        "operating.force_psd",
+    ]
+    space = idf.param_space(true_rig, paths)
+    true, start = _perturbed(true_rig, paths, seed=5)
+    return true_rig, target, space, true, start
+
+
+def _problem(case):
+    rig, target, space, _, _ = case
+    plan, dt = jg._simulate.make_plan(DUR, FS, channels=(rig.sensor,))
+    return _fit._Problem(rig, space, target, plan, dt)  # the fits' own compiled programs
+
+
+def test_gradients_match_finite_differences(cwru_case):
+    """Reverse mode (Adam's gradient) and forward mode (LM's Jacobian) vs central
+    differences of the loss."""
+    _, _, space, _, start = cwru_case
+    problem = _problem(cwru_case)
+    keys = _fit._keys(0, 0, SEEDS)
+    theta = jnp.asarray(space.theta(start))
+    value, grad, ok = _fit._value_and_grad(problem, theta, keys)
+    r, jac, ok2 = _fit._residuals_and_jacobian(problem, theta, keys)
+    assert bool(ok) and bool(ok2)
+    assert float(value) == pytest.approx(float(jnp.sum(r**2)), rel=1e-9)
+    h = 1e-4
+    for i in (0, 2, 3):  # ped_ky, res_k, res_c
+        e = jnp.zeros(space.size).at[i].set(h)
+        up = float(_fit._loss(problem, theta + e, keys)[0])
+        down = float(_fit._loss(problem, theta - e, keys)[0])
+        fd = (up - down) / (2 * h)
+        assert abs(fd) > 1e-3 * float(value)  # the loss does depend on it
+        assert float(grad[i]) == pytest.approx(fd, rel=2e-3)
+        assert float(2 * jac[:, i] @ r) == pytest.approx(fd, rel=2e-3)
+
+
+@pytest.fixture(scope="module")
+def cwru_lm_fit(cwru_case):
+    rig, target, space, true, start = cwru_case
+    res = idf.fit(
+        rig,
+        target,
+        space=space,
+        start=start,
+        method="lm",
+        steps=10,
+        duration=DUR,
+        seeds=SEEDS,
+        progress=False,
+    )
+    return res, true
+
+
+def test_lm_recovers_known_cwru_parameters(cwru_lm_fit):
+    res, true = cwru_lm_fit
+    ident = _check_recovery(res, true)
+    # the resonator the sensor sits on and the excitation level must be constrained
+    assert {"blocks.de.res_k", "blocks.de.res_c", "operating.force_psd"} <= ident
+    assert res.final_loss < 0.2 * res.initial_loss
+    assert np.all(np.isfinite(res.eigenvalues))
+
+
+def test_report_and_fitted_toml_round_trip(cwru_lm_fit, tmp_path):
+    res, _ = cwru_lm_fit
+    rep = json.loads(json.dumps(res.report()))  # JSON-serialisable
+    for key in ("initial_loss", "final_loss", "steps", "wall_s", "params", "identifiability"):
+        assert key in rep
+    for p in res.paths:
+        assert {"initial", "fitted", "std", "status"} <= set(rep["params"][p])
+    back = load_config(jg.to_toml(res.rig))
+    for p, v in zip(res.paths, res.fitted):
+        assert float(np.asarray(get_path(back, p))) == pytest.approx(v, rel=1e-12)
+    assert back.operating.force_band == 20000.0
+
+
+def test_adam_checkpoint_resume_is_exact(cwru_case, tmp_path):
+    """3 Adam steps in one go == 1 step, checkpoint, resume for 2 more (bit for bit)."""
+    rig, target, space, true, start = cwru_case
+    kw = dict(
+        space=space,
+        start=start,
+        method="adam",
+        duration=DUR,
+        seeds=SEEDS,
+        progress=False,
+        checkpoint_every=1,
+    )
+    a = idf.fit(rig, target, steps=3, checkpoint=tmp_path / "a.npz", **kw)
+    idf.fit(rig, target, steps=1, checkpoint=tmp_path / "b.npz", **kw)
+    b = idf.fit(rig, target, steps=3, checkpoint=tmp_path / "b.npz", resume=True, **kw)
+    assert b.steps == 3 and len(b.history) == 3
+    np.testing.assert_array_equal(a.fitted, b.fitted)
+    assert a.history == b.history
+    assert a.history[-1] < a.history[0]  # it descends
+    with pytest.raises(jg.ParameterError, match="another fit"):
+        idf.fit(
+            rig,
+            target,
+            steps=3,
+            checkpoint=tmp_path / "b.npz",
+            resume=True,
+            **{**kw, "method": "lm"},
+        )
+
+
+def test_nan_guard_rejects_steps_and_shrinks_the_rate(cwru_case, monkeypatch, capsys):
+    rig, target, space, true, start = cwru_case
+
+    def poisoned(problem, theta, keys):
+        return jnp.nan, jnp.full_like(theta, jnp.nan), jnp.array(True)
+
+    monkeypatch.setattr(_fit, "_value_and_grad", poisoned)
+    res = idf.fit(
+        rig, target, space=space, start=start, steps=50, duration=DUR, seeds=SEEDS, progress=False
+    )
+    assert res.message == "stopped: repeated non-finite steps"
+    assert all(np.isnan(h) for h in res.history) and len(res.history) == 10
+    np.testing.assert_allclose(res.fitted, start, rtol=1e-12)  # nothing moved
+    assert "rejected, rate x0.5" in capsys.readouterr().err
