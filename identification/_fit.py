@@ -337,7 +337,8 @@ def fit(
                     break
                 step += 1
                 continue
-            updates, opt_state = opt.update(grad, opt_state, theta)
+            with jax.numpy_dtype_promotion("standard"):  # optax mixes int counts and floats
+                updates, opt_state = opt.update(grad, opt_state, theta)
             theta = space.clip(theta + lr_scale * updates)
             history.append(value)
         else:

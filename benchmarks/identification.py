@@ -1,0 +1,223 @@
+"""Full-size identification runs: synthetic recovery and the fit to a real CWRU record.
+
+    python benchmarks/identification.py synthetic --rig cwru [--method lm] [--params P,...]
+    python benchmarks/identification.py real [--out-dir docs]
+
+``synthetic``: the "measured" signal is simulated from the rig's own parameters (with
+the broadband excitation on) with other slip and noise seeds; the fit starts from
+every trained parameter multiplied by a random factor in [0.5, 2] and reports, per
+parameter, the fitted / true ratio, the Laplace std and the identifiability status.
+
+``real``: fits the CWRU rig to the healthy 48 kHz record normal_0_97 (DE), then
+simulates 0.007 in inner and outer faults at the records' speed with the fitted
+parameters, at 12 kHz, and diagnoses them beside the measured 12 kHz records 105
+(inner) and 130 (outer): verdicts and kurtogram bands. Prints JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import identification as idf  # noqa: E402
+import jaxgear as jg  # noqa: E402
+from identification._excite import calibrate_excitation, with_excitation  # noqa: E402
+from jaxgear._params import get_path, set_path  # noqa: E402
+
+DATA = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data"
+G = 9.80665
+
+
+def synthetic(a):
+    fs = 48000.0 if a.rig == "cwru" else 50000.0
+    rig = with_excitation(jg.rig(a.rig), 20000.0, a.force_psd)
+    paths = a.params.split(",") if a.params else list(idf.fittable_paths(rig))
+    t0 = time.perf_counter()
+    sig = jg.simulate(rig, duration=a.measured_s, fs=fs, seed=1001, noise_std=a.noise, noise_seed=9)
+    target = idf.make_target(
+        sig.accel, fs, band=(500.0, 20000.0), nperseg=a.nperseg, noise_std=a.noise
+    )
+    space = idf.param_space(rig, paths)
+    rng = np.random.default_rng(a.seed)
+    true = np.array([float(np.asarray(get_path(rig, p))) for p in paths])
+    start = true * np.exp(rng.uniform(np.log(0.5), np.log(2.0), len(paths)))
+    res = idf.fit(
+        rig,
+        target,
+        space=space,
+        start=start,
+        method=a.method,
+        steps=a.steps,
+        duration=a.duration,
+        seeds=a.seeds,
+        learning_rate=a.lr,
+        progress=True,
+    )
+    rows = {}
+    for i, p in enumerate(paths):
+        rows[p] = {
+            "kind": idf._space.kind_of(p),
+            "start_ratio": round(float(start[i] / true[i]), 4),
+            "fitted_ratio": round(float(res.fitted[i] / true[i]), 5),
+            "rel_std": float(res.rel_std[i]),
+            "status": res.status[i],
+        }
+    tol = {"stiffness": 0.03, "damping": 0.10, "other": 0.10}
+    ok = all(
+        abs(r["fitted_ratio"] - 1) < tol[r["kind"]]
+        for r in rows.values()
+        if r["status"] == "identified"
+    )
+    return {
+        "case": f"synthetic recovery, rig {a.rig}",
+        "command": " ".join(sys.argv),
+        "settings": {
+            "method": a.method,
+            "steps": a.steps,
+            "duration_s": a.duration,
+            "seeds": a.seeds,
+            "measured_s": a.measured_s,
+            "nperseg": a.nperseg,
+            "noise_std": a.noise,
+            "band_hz": [500.0, 20000.0],
+        },
+        "initial_loss": res.initial_loss,
+        "final_loss": res.final_loss,
+        "steps": res.steps,
+        "message": res.message,
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "identified_within_tolerance": ok,
+        "params": rows,
+    }
+
+
+def real(a):
+    out = pathlib.Path(a.out_dir)
+    rec = jg.load_recording(DATA / "cwru" / "normal_0_97.mat", channel="DE")
+    x = rec.signal * G
+    band = (500.0, 20000.0)
+    rig = set_path(jg.rig("cwru"), "operating.shaft_hz", float(rec.shaft_hz))
+    target = idf.make_target(x, rec.fs, band=band, nperseg=a.nperseg)
+    rig = calibrate_excitation(with_excitation(rig, 0.45 * rec.fs), target, duration=a.duration)
+    space = idf.param_space(rig, a.params.split(",") if a.params else None)
+    t0 = time.perf_counter()
+    res = idf.fit(
+        rig,
+        target,
+        space=space,
+        method=a.method,
+        steps=a.steps,
+        duration=a.duration,
+        seeds=a.seeds,
+        learning_rate=a.lr,
+        progress=True,
+    )
+    fit_s = time.perf_counter() - t0
+    (out / "fit_cwru_normal.toml").write_text(jg.to_toml(res.rig))
+
+    # PSD distance before / after on independent seeds, and the figure
+    plan, dt = jg._simulate.make_plan(0.5, rec.fs, channels=(rig.sensor,))
+    keys = jax.random.split(jax.random.key(777), 4)
+    sims = [
+        np.stack([np.asarray(jg._simulate.run(r, k, dt, plan)[0][:, 0]) for k in keys])
+        for r in (rig, res.rig)
+    ]
+    d0 = idf.log_psd_distance(sims[0], x, rec.fs, band, a.nperseg)
+    d1 = idf.log_psd_distance(sims[1], x, rec.fs, band, a.nperseg)
+    from identification._plot import plot_fit
+
+    plot_fit(
+        x,
+        rec.fs,
+        sims[0],
+        sims[1],
+        res.history,
+        out / "fit_cwru_normal.png",
+        band=band,
+        nperseg=a.nperseg,
+        title="CWRU rig fitted to normal_0_97 (DE, 48 kHz)",
+    )
+
+    # predictions at 12 kHz vs the measured fault records
+    preds = {}
+    geometry = res.rig.blocks["de"].geometry
+    for kind, record in (
+        ("inner", "12k_Drive_End_IR007_0_105.mat"),
+        ("outer", "12k_Drive_End_OR007@6_0_130.mat"),
+    ):
+        meas = jg.load_recording(DATA / "cwru" / record, channel="DE")
+        r = set_path(res.rig, "operating.shaft_hz", float(meas.shaft_hz))
+        angle = jg.load_zone_angle(r, "de") if kind == "outer" else None
+        r = jg.with_fault(r, "de", jg.fault(kind, jg.DEFAULT_FAULT_WIDTH[kind], angle=angle))
+        sim = jg.simulate(r, duration=a.predict_s, fs=meas.fs, seed=5)
+        dm = jg.diagnose(meas.signal * G, meas.fs, geometry, float(meas.shaft_hz))
+        ds = jg.diagnose(sim.accel, sim.fs, geometry, float(meas.shaft_hz))
+        lo, hi = max(dm.band_hz[0], ds.band_hz[0]), min(dm.band_hz[1], ds.band_hz[1])
+        preds[kind] = {
+            "record": record,
+            "measured": {"verdict": dm.verdict, "band_hz": dm.band_hz, "scores": dm.scores},
+            "simulated": {"verdict": ds.verdict, "band_hz": ds.band_hz, "scores": ds.scores},
+            "same_verdict": dm.verdict == ds.verdict,
+            "band_overlap_hz": max(0.0, hi - lo),
+            "psd_distance_db2_0.5_to_5.4khz": idf.log_psd_distance(
+                sim.accel, meas.signal * G, meas.fs, (500.0, 5400.0), 512
+            ),
+        }
+    return {
+        "case": "CWRU rig fitted to normal_0_97.mat DE (48 kHz), predictions of 105 and 130",
+        "command": " ".join(sys.argv),
+        "settings": {
+            "method": a.method,
+            "steps": a.steps,
+            "duration_s": a.duration,
+            "seeds": a.seeds,
+            "nperseg": a.nperseg,
+            "band_hz": list(band),
+        },
+        "fit_wall_s": round(fit_s, 1),
+        "message": res.message,
+        "loss_fit_seeds": {"initial": res.initial_loss, "final": res.final_loss},
+        "log_psd_distance_db2_independent_seeds": {"before": d0, "after": d1},
+        "rms_db": {"before": d0**0.5, "after": d1**0.5},
+        "params": res.report()["params"],
+        "predictions": preds,
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("case", choices=["synthetic", "real"])
+    ap.add_argument("--rig", default="cwru")
+    ap.add_argument("--method", default="lm")
+    ap.add_argument("--params")
+    ap.add_argument("--steps", type=int, default=15)
+    ap.add_argument("--duration", type=float, default=0.1)
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--lr", type=float, default=0.05)
+    ap.add_argument("--nperseg", type=int, default=512)
+    ap.add_argument("--measured-s", type=float, default=2.0)
+    ap.add_argument("--noise", type=float, default=1e-3)
+    ap.add_argument("--force-psd", type=float, default=1e-4)
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--predict-s", type=float, default=2.0)
+    ap.add_argument("--out-dir", default="docs")
+    ap.add_argument("--json", help="also write the JSON here")
+    a = ap.parse_args()
+    result = synthetic(a) if a.case == "synthetic" else real(a)
+    text = json.dumps(result, indent=1)
+    print(text)
+    if a.json:
+        pathlib.Path(a.json).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
