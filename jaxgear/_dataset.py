@@ -640,12 +640,6 @@ class _Layout:
     faults: dict  # block -> field -> (n_samples,)
     load_path: str
 
-    def leaf_paths(self) -> list[str]:
-        paths = list(self.params)
-        for b in self.fault_blocks:
-            paths += [f"blocks.{b}.fault.{f}" for f in _LEAF_FIELDS]
-        return paths
-
     def leaves(self, idx: np.ndarray) -> dict[str, np.ndarray]:
         """Leaf values of samples ``idx``, shaped (len(idx), *leaf shape), leaf dtypes."""
         out = {}
@@ -662,8 +656,15 @@ class _Layout:
                 out[f"blocks.{b}.fault.{field}"] = f[field][idx].astype(dtype)[:, None]
             # roughness exactly as jaxgear.fault draws it from the fault's seed
             k = self.knots[b]
-            out[f"blocks.{b}.fault.roughness"] = np.stack(
-                [np.random.default_rng(int(s)).uniform(0.0, 1.0, (1, k)) for s in f["seed"][idx]]
+            out[f"blocks.{b}.fault.roughness"] = (
+                np.stack(
+                    [
+                        np.random.default_rng(int(s)).uniform(0.0, 1.0, (1, k))
+                        for s in f["seed"][idx]
+                    ]
+                )
+                if k
+                else np.zeros((len(idx), 1, 0))
             )
         return out
 
@@ -850,8 +851,9 @@ class _Program:
     chunk is padded with copies of its last sample, whose results are dropped. With
     several devices the batch axis is sharded over a 1-D mesh and the rig replicated.
     The partitioned program is not the one-device program: its results agree with
-    one device's to rounding (about 1e-13 relative), and are bit-identical run to run
-    on the same number of devices, which each chunk records in ``devices``.
+    one device's to rounding grown through the dynamics (about 1e-10 of the signal's
+    scale on the CWRU rig), and are bit-identical run to run on the same number of
+    devices, which each chunk records in ``devices``.
     """
 
     def __init__(self, spec: DatasetSpec, chunk: int, devices=None):
@@ -873,6 +875,32 @@ class _Program:
                 self._dt = jax.device_put(self._dt, repl)
             self._base = base
 
+    def _args(self, c: int) -> tuple:
+        """`_run_chunk`'s arguments for chunk ``c`` (call under x64)."""
+        lay, start = self.lay, c * self.chunk
+        stop = min(start + self.chunk, self.spec.n_samples)
+        idx = np.concatenate([np.arange(start, stop), np.full(self.batch - stop + start, stop - 1)])
+        leaves = {k: jnp.asarray(v) for k, v in lay.leaves(idx).items()}
+        seeds = jnp.asarray(lay.cols["slip_seed"][idx])
+        if self._sharding is not None:
+            leaves, seeds = jax.device_put((leaves, seeds), self._sharding)
+        return (
+            self._base,
+            leaves,
+            seeds,
+            self._dt,
+            lay.plan,
+            lay.auto_angle,
+            tuple(lay.base.blocks),
+        )
+
+    def compile(self) -> float:
+        """Compile the chunk program ahead of its first call; returns seconds taken."""
+        t0 = time.perf_counter()
+        with jax.enable_x64(True):
+            _run_chunk.lower(*self._args(0)).compile()
+        return time.perf_counter() - t0
+
     def compute(self, c: int):
         """Signals (samples, channel, time), ok flags and fault angles of chunk ``c``.
 
@@ -882,15 +910,8 @@ class _Program:
         start = c * self.chunk
         stop = min(start + self.chunk, spec.n_samples)
         m = stop - start
-        idx = np.arange(start, stop)
-        idx = np.concatenate([idx, np.full(self.batch - m, stop - 1)])
         with jax.enable_x64(True):
-            leaves = {k: jnp.asarray(v) for k, v in lay.leaves(idx).items()}
-            seeds = jnp.asarray(lay.cols["slip_seed"][idx])
-            if self._sharding is not None:
-                leaves, seeds = jax.device_put((leaves, seeds), self._sharding)
-            static = (lay.plan, lay.auto_angle, tuple(lay.base.blocks))
-            acc, ok, angles = _run_chunk(self._base, leaves, seeds, self._dt, *static)
+            acc, ok, angles = _run_chunk(*self._args(c))
             acc = np.array(acc)[:m]  # gathered from the devices; padding dropped
             ok, angles = np.asarray(ok)[:m], np.asarray(angles)[:m]
             for j, i in enumerate(range(start, stop)):
@@ -1375,10 +1396,12 @@ def _run_dask(path: str, pending: list[int], bar, workers: int | None, scheduler
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout="30s")
-    except OSError as e:
+    except (OSError, ValueError) as e:  # unreachable or malformed address
         if cluster is not None:
             cluster.close()
-        raise ParameterError(f"cannot reach Dask scheduler {scheduler!r}: {e}") from None
+        raise ParameterError(
+            f"cannot start or reach the Dask cluster ({scheduler!r}): {e}"
+        ) from None
     run = uuid.uuid4().hex[:8]
     try:
         futures = [

@@ -278,10 +278,10 @@ def test_lm_recovers_known_unsw_parameters():
         space=space,
         start=start,
         method="lm",
-        steps=8,
+        steps=6,
         duration=DUR,
         dt=DT,
-        seeds=SEEDS,
+        seeds=2,  # the gearbox costs twice the CWRU rig per step
         progress=False,
     )
     ident = _check_recovery(res, true)
