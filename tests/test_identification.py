@@ -4,7 +4,7 @@ Oracles: central finite differences for the gradients; known parameters for the
 recovery (the "measured" signal is simulated from them with other slip and noise
 seeds, and the fit starts from every parameter perturbed by a random factor in
 [0.5, 2]). CI-sized: short simulations; the full-size figures are in the issue note
-(`python benchmarks/identification.py`).
+(`python benchmarks/fit.py`).
 """
 
 from __future__ import annotations

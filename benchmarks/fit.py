@@ -1,7 +1,7 @@
 """Full-size identification runs: synthetic recovery and the fit to a real CWRU record.
 
-    python benchmarks/identification.py synthetic --rig cwru [--method lm] [--params P,...]
-    python benchmarks/identification.py real [--out-dir docs]
+    python benchmarks/fit.py synthetic --rig cwru [--method lm] [--params P,...]
+    python benchmarks/fit.py real [--out-dir docs]
 
 ``synthetic``: the "measured" signal is simulated from the rig's own parameters (with
 the broadband excitation on) with other slip and noise seeds; the fit starts from
