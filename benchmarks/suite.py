@@ -1,0 +1,187 @@
+"""The performance suite of issue 8: one command, one JSON document.
+
+Runs each benchmark in its own process (so that memory peaks and precision settings
+belong to one program), in this order: ``perf_profile.py`` (where forward time goes),
+``perf_forward.py`` (throughput, batches), ``perf_reference.py`` (jaxgear against the
+NumPy/SciPy reference at matched accuracy), ``perf_gradient.py`` (loss, value and
+gradient, memory; 0.25 s and 1 s), ``perf_precision.py`` (float32 against float64).
+Then it checks the issue's targets and writes everything to ``--out``.
+
+    python benchmarks/suite.py [--out docs/bench_perf_cpu.json] [--gpu] [--quick]
+
+``--gpu`` adds batches 256 and 1024 to the forward benchmark. ``--quick`` runs every
+benchmark on tiny sizes (a smoke test of the suite, not a measurement). About 25
+minutes on 2 CPU cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = pathlib.Path(__file__).resolve().parent
+
+TARGETS = {
+    "single_vs_scipy_speedup_min": 50.0,
+    "batch64_per_trajectory_fraction_max": 1 / 8,
+    "grad_over_forward_max": 4.0,
+    "grad_memory_1s_mb_max": 2048.0,
+    "compile_forward_s_max": 60.0,
+    "compile_gradient_s_max": 120.0,
+    "float32_psd_db_max": 0.5,
+}
+
+
+def run(script: str, *args: str) -> dict:
+    """Run one benchmark script; its stdout is one JSON document."""
+    cmd = [sys.executable, str(HERE / script), *args]
+    print("==>", " ".join(cmd[1:]), file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=HERE, stdout=subprocess.PIPE, text=True, check=True)
+    doc = json.loads(proc.stdout)
+    doc["suite_wall_s"] = round(time.perf_counter() - t0, 1)
+    return doc
+
+
+def plan(quick: bool, gpu: bool) -> dict:
+    """Arguments of every benchmark (full or smoke-test sizes)."""
+    if quick:
+        return {
+            "profile": ["--evals", "1000", "--batches", "1,2"],
+            "forward": ["--duration", "0.03", "--batch-duration", "0.03", "--batches", "1,2"]
+            + ["--repeats", "1", "--repeats-long", "1"],
+            "reference": ["--duration", "0.01", "--methods", "DOP853", "--rtols", "1e-6,1e-8"]
+            + ["--repeats", "1"],
+            "gradient": {0.03: {"forward": 1, "reverse": 1, "forward_mode": 1}},
+            "precision": ["--duration", "0.05"],
+        }
+    forward = ["--duration", "1.0", "--batch-duration", "0.1", "--batches", "1,8,64"]
+    return {
+        "profile": ["--evals", "5000"],
+        "forward": forward + ["--repeats", "3", "--repeats-long", "2"] + (["--gpu"] if gpu else []),
+        "reference": ["--duration", "0.05", "--repeats", "3"],
+        # repeats per mode; the 1 s cases once each (several minutes per run)
+        "gradient": {
+            0.25: {"forward": 3, "reverse": 2, "forward_mode": 2, "reverse_all_steps": 1},
+            1.0: {"forward": 1, "reverse": 1, "forward_mode": 1},
+        },
+        "precision": ["--duration", "1.0"],
+    }
+
+
+def check_targets(doc: dict) -> dict:
+    """Each target of issue 8 with the measured value and whether it is met."""
+    fwd = doc["forward"]["results"]
+    single_long, single_short = fwd[0], fwd[1]
+    out = {}
+    ref = doc["reference"].get("best_reference")
+    if ref:
+        speedup = ref["wall_s_per_integrated_s"] / single_long["wall_s_per_integrated_s"]
+        out["single_vs_scipy_speedup"] = {
+            "value": round(speedup, 2),
+            "target": f">= {TARGETS['single_vs_scipy_speedup_min']}",
+            "met": speedup >= TARGETS["single_vs_scipy_speedup_min"],
+            "how": f"{ref['method']} rtol {ref['rtol']} (matched accuracy) wall per integrated "
+            f"second / jaxgear single {single_long['duration_s']} s run's",
+        }
+    b64 = next((r for r in fwd if r["program"] == "vmap" and r["batch"] == 64), None)
+    if b64:
+        frac = b64["per_trajectory_s"] / single_short["per_trajectory_s"]
+        out["batch64_per_trajectory_fraction"] = {
+            "value": round(frac, 4),
+            "target": "<= 0.125",
+            "met": frac <= TARGETS["batch64_per_trajectory_fraction_max"],
+            "how": f"per-trajectory time at batch 64 / single trajectory, "
+            f"{b64['duration_s']} s records",
+        }
+    grads = doc["gradient"]
+    for dur, modes in grads.items():
+        base = modes["forward"]["run_s_median"]
+        for mode in ("reverse", "forward_mode", "reverse_all_steps"):
+            if mode in modes:
+                r = modes[mode]["run_s_median"] / base
+                out[f"grad_over_forward_{mode}_{dur}s"] = {
+                    "value": round(r, 2),
+                    "target": "<= 4",
+                    "met": r <= TARGETS["grad_over_forward_max"],
+                    "how": modes[mode]["adjoint"],
+                }
+    long = grads.get("1.0", {})
+    if "reverse" in long:
+        mem = long["reverse"]["peak_rss_mb"]
+        out["grad_memory_1s_mb"] = {
+            "value": mem,
+            "target": "< 2048",
+            "met": mem < TARGETS["grad_memory_1s_mb_max"],
+            "how": "peak RSS of the process (compilation included), reverse mode, 1 s",
+        }
+    c_fwd = max(r["compile_s"] for r in fwd)
+    out["compile_forward_s"] = {
+        "value": c_fwd,
+        "target": "< 60",
+        "met": c_fwd < TARGETS["compile_forward_s_max"],
+        "how": "largest compile time of the forward programs (single and vmapped)",
+    }
+    c_grad = max(m["reverse"]["compile_s"] for m in grads.values() if "reverse" in m)
+    out["compile_gradient_s"] = {
+        "value": c_grad,
+        "target": "< 120",
+        "met": c_grad < TARGETS["compile_gradient_s_max"],
+        "how": "largest compile time of the value_and_grad programs (reverse mode)",
+    }
+    p = doc["precision"]
+    out["float32_within_0.5_db"] = {
+        "value": {"psd_max_db": p["psd"]["max_abs_diff_db"], "lines_db": p["lines"]["abs_diff_db"]},
+        "target": "<= 0.5 dB",
+        "met": p["float32_within_tolerance"],
+        "how": "UNSW float32 vs float64, Welch 2048 over 1-20 kHz and SES fault lines",
+    }
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", help="default docs/bench_perf_cpu.json (--quick: a temp file)")
+    ap.add_argument("--gpu", action="store_true", help="add batches 256 and 1024")
+    ap.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test")
+    a = ap.parse_args()
+    p = plan(a.quick, a.gpu)
+    if a.out is None:
+        a.out = (
+            str(pathlib.Path(tempfile.gettempdir()) / "jaxgear_perf_quick.json")
+            if a.quick
+            else str(HERE.parent / "docs" / "bench_perf_cpu.json")
+        )
+    t0 = time.perf_counter()
+    doc = {"suite": "jaxgear performance (issue 8)", "quick": a.quick}
+    doc["profile"] = run("perf_profile.py", *p["profile"])
+    doc["forward"] = run("perf_forward.py", *p["forward"])
+    doc["reference"] = run("perf_reference.py", *p["reference"])
+    doc["gradient"] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for dur, modes in p["gradient"].items():
+            target = str(pathlib.Path(tmp) / f"target_{dur}.npy")  # made by the forward run
+            doc["gradient"][str(dur)] = {
+                mode: run(
+                    "perf_gradient.py",
+                    *("--mode", mode, "--duration", str(dur), "--repeats", str(reps)),
+                    *("--target", target),
+                )
+                for mode, reps in modes.items()
+            }
+    doc["precision"] = run("perf_precision.py", *p["precision"])
+    doc["targets"] = check_targets(doc)
+    doc["suite_wall_s"] = round(time.perf_counter() - t0, 1)
+    text = json.dumps(doc, indent=1)
+    pathlib.Path(a.out).write_text(text + "\n")
+    print(json.dumps(doc["targets"], indent=1))
+    print(f"wrote {a.out} ({doc['suite_wall_s']} s)", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
