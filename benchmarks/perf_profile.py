@@ -29,6 +29,9 @@ import jax.numpy as jnp
 import numpy as np
 from perf_common import FS, compile_timed, emit, log, machine, paper_rig, run_timed
 
+from jaxgear._contact import ball_angles, bearing_force
+from jaxgear._faults import contact_loss
+from jaxgear._kinematics import cage_ratio, spin_ratio
 from jaxgear._reference import reference_equilibrium, reference_model
 from jaxgear._rig import assemble, bearing_forces, dof_index, mesh_forces
 from jaxgear._simulate import (
@@ -39,6 +42,7 @@ from jaxgear._simulate import (
     trajectory,
     vector_field,
 )
+from jaxgear._slip import slip_angles
 
 
 def hlo_counts(compiled) -> dict:
@@ -71,6 +75,40 @@ def scan_cost(fn, q0, n: int, batch: int | None = None) -> dict:
     )
 
 
+def vmapped_bearings(rig, slips, index):
+    """Bearing forces with the blocks stacked and vmapped (needs identical ball counts).
+
+    A sketch of a library change, built from the library's own contact, slip and fault
+    functions; it must give the same forces as ``bearing_forces``.
+    """
+    names = list(rig.blocks)
+    blocks = jax.tree.map(lambda *x: jnp.stack(x), *rig.blocks.values())
+    slip = jax.tree.map(lambda *x: jnp.stack(x), *(slips[n] for n in names))
+    idx = {
+        p: jnp.array([index[f"{n}.{p}"] for n in names])
+        for p in ("shaft_x", "shaft_y", "ped_x", "ped_y")
+    }
+    w0 = 2.0 * jnp.pi * rig.operating.shaft_hz
+    cage0 = rig.operating.cage_angle0
+
+    def one(b, sl, t, dx, dy):
+        g = b.geometry
+        ws = w0 * b.speed_ratio
+        cage = cage_ratio(g) * ws * t + cage0
+        phi, c, s = ball_angles(g, cage, slip_angles(sl, b.slip_fraction, cage))
+        loss = contact_loss(b.fault, g, phi, ws * t, spin_ratio(g) * ws * t)
+        return bearing_force(g, dx, dy, c, s, loss, b.sharpness)
+
+    def forces(t, q, v):
+        dx = q[idx["shaft_x"]] - q[idx["ped_x"]]
+        dy = q[idx["shaft_y"]] - q[idx["ped_y"]]
+        fx, fy = jax.vmap(one, in_axes=(0, 0, None, 0, 0))(blocks, slip, t, dx, dy)
+        f = jnp.zeros_like(q).at[idx["ped_x"]].add(fx).at[idx["ped_y"]].add(fy)
+        return f.at[idx["shaft_x"]].add(-fx).at[idx["shaft_y"]].add(-fy)
+
+    return forces
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--evals", type=int, default=10000)
@@ -87,7 +125,17 @@ def main():
         "mesh": lambda t, q, v: mesh_forces(rig, t, q, v, index),
         "whole_field": lambda t, q, v: vector_field(t, (q, v), args)[1],
     }
+    # what-if: the four identical bearings as one vmapped computation (library change)
+    parts["bearings_vmapped_what_if"] = vmapped_bearings(rig, slips, index)
+    q_test = q0 + 1e-7 * jnp.sin(jnp.arange(q0.shape[0]))
+    agree = jnp.allclose(
+        parts["bearings_vmapped_what_if"](0.0123, q_test, None),
+        parts["bearings_all_4"](0.0123, q_test, None),
+        rtol=1e-12,
+        atol=1e-9,
+    )
     doc = {"benchmark": "profile", "rig": "unsw", "evals": a.evals, "machine": machine()}
+    doc["vmapped_bearings_agree"] = bool(agree)
     doc["vector_field"] = {}
     for name, fn in parts.items():
         doc["vector_field"][name] = scan_cost(fn, q0, a.evals)
