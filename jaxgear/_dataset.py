@@ -20,6 +20,7 @@ the same inputs gives the same bits.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import difflib
 import functools
@@ -1341,13 +1342,14 @@ def build_dataset(
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise ParameterError(f"--workers must be an integer >= 1, got {workers!r}")
-    with jax.enable_x64(True):
+    if os.path.exists(path) and not resume:
+        raise ParameterError(
+            f"{path} exists: pass --resume to complete it (done chunks are kept), "
+            "or choose another --out"
+        )
+    # a cluster that cannot start or be reached fails before the store is created
+    with _dask_client(workers, scheduler) as client, jax.enable_x64(True):
         if os.path.exists(path):
-            if not resume:
-                raise ParameterError(
-                    f"{path} exists: pass --resume to complete it (done chunks are kept), "
-                    "or choose another --out"
-                )
             chunk = _check_resume(path, spec, chunk)
             _remove_partials(path)
         else:
@@ -1368,8 +1370,8 @@ def build_dataset(
             smoothing=0.1,
         )
         with bar:
-            if pending and (workers or scheduler):
-                _run_dask(path, pending, bar, workers, scheduler)
+            if pending and client is not None:
+                _run_dask(client, path, pending, bar)
             else:
                 prog = _program(spec, chunk) if pending else None
                 for c in pending:
@@ -1379,9 +1381,14 @@ def build_dataset(
     )
 
 
-def _run_dask(path: str, pending: list[int], bar, workers: int | None, scheduler: str | None):
-    """One task per chunk on a Dask cluster; each writes its own chunk of the store."""
-    from distributed import Client, LocalCluster, as_completed
+@contextlib.contextmanager
+def _dask_client(workers: int | None, scheduler: str | None):
+    """A Dask client: of a new local cluster of ``workers`` processes (one thread each),
+    of the cluster at ``scheduler``, or None for neither."""
+    if not workers and not scheduler:
+        yield None
+        return
+    from distributed import Client, LocalCluster
 
     cluster = None
     try:
@@ -1399,21 +1406,29 @@ def _run_dask(path: str, pending: list[int], bar, workers: int | None, scheduler
     except (OSError, ValueError) as e:  # unreachable or malformed address
         if cluster is not None:
             cluster.close()
-        raise ParameterError(
-            f"cannot start or reach the Dask cluster ({scheduler!r}): {e}"
-        ) from None
-    run = uuid.uuid4().hex[:8]
+        raise ParameterError(f"cannot start or reach the Dask cluster: {e}") from None
     try:
-        futures = [
-            client.submit(_chunk_task, path, c, key=f"jaxgear-chunk-{c}-{run}", pure=False)
-            for c in pending
-        ]
-        for fut in as_completed(futures):
-            bar.update(fut.result())  # re-raises a task's error (e.g. SimulationError)
+        yield client
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _run_dask(client, path: str, pending: list[int], bar) -> None:
+    """One task per chunk; each worker writes its own chunk of the store."""
+    from distributed import as_completed
+
+    run = uuid.uuid4().hex[:8]
+    futures = [
+        client.submit(_chunk_task, path, c, key=f"jaxgear-chunk-{c}-{run}", pure=False)
+        for c in pending
+    ]
+    try:
+        for fut in as_completed(futures):
+            bar.update(fut.result())  # re-raises a task's error (e.g. SimulationError)
+    finally:
+        client.cancel(futures)  # on an error, the other chunks stop (a no-op when done)
 
 
 # ------------------------------------------------------------------------- reading
