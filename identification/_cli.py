@@ -49,6 +49,12 @@ def add_parser(sub) -> None:
     p.add_argument("--seeds", type=int, default=4, help="slip seeds averaged per step (4)")
     p.add_argument("--seed", type=int, default=0, help="seed of the slip draws (0)")
     p.add_argument("--free-gain", action="store_true", help="fit the PSD shape, not its level")
+    p.add_argument(
+        "--prior-std",
+        type=float,
+        default=1.0,
+        help="std of the prior on log parameters about the start (1.0; inf: none)",
+    )
     p.add_argument("--noise", type=float, default=0.0, help="model noise std [m/s^2] (0)")
     p.add_argument(
         "--no-excitation", action="store_true", help="no random bearing force (seed model only)"
@@ -131,6 +137,7 @@ def _run(a) -> None:
         seeds=a.seeds,
         seed=a.seed,
         learning_rate=a.lr,
+        prior_std=a.prior_std,
         checkpoint=a.checkpoint,
         resume=a.resume,
         progress=not a.quiet,

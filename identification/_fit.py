@@ -42,7 +42,7 @@ from ._space import ParamSpace, kind_of
 
 #: Relative standard deviation below which a parameter counts as identified.
 IDENTIFIED_STD = 0.05
-#: ... and above which the data do not constrain it.
+#: ... and above which (or above half the prior's std) the data do not constrain it.
 UNCONSTRAINED_STD = 0.5
 #: Equivalent noise bandwidth of the Hann window [bins]: neighbouring Welch bins are
 #: correlated, so the residuals carry about 1/ENBW independent values per bin.
@@ -62,9 +62,9 @@ class FitResult:
         status: per parameter 'identified', 'weak' or 'unconstrained'.
         eigenvalues, eigenvectors: of the Fisher matrix J^T J / s^2 in log
             coordinates (columns are eigenvectors, ascending eigenvalues).
-        history: loss per step [dB^2] (NaN for a rejected step).
-        initial_loss, final_loss: loss at the start and at the fitted values, with the
-            covariance seeds [dB^2].
+        history: objective per step (spectral loss + prior) [dB^2] (NaN: rejected).
+        initial_loss, final_loss: spectral loss (no prior) at the start and at the
+            fitted values, with the fixed seeds [dB^2].
         steps: steps taken; wall_s: wall time [s]; method; message.
     """
 
@@ -130,10 +130,12 @@ class _Problem(eqx.Module):
     """The jitted pieces of one fit: simulation of K seeds, loss, residuals."""
 
     rig: Rig
+    prior_mean: jax.Array  # theta of the start: the prior's centre
     space: ParamSpace = eqx.field(static=True)
     target: SpectralTarget = eqx.field(static=True)
     plan: object = eqx.field(static=True)
     dt: float = eqx.field(static=True)
+    prior_std: float = eqx.field(static=True)  # log units; inf: no prior
 
     def signals(self, theta, keys, adjoint=None):
         rig = self.space.apply(self.rig, theta)
@@ -142,8 +144,13 @@ class _Problem(eqx.Module):
         return acc[..., 0], jnp.all(ok)
 
     def residuals(self, theta, keys, adjoint=None):
+        """Spectral residuals, then the prior's (`fit`, ``prior_std``)."""
         x, ok = self.signals(theta, keys, adjoint)
-        return residuals(x, self.target), ok
+        r = residuals(x, self.target)
+        if math.isfinite(self.prior_std):
+            w = math.sqrt(HANN_ENBW / self.target.n_residuals) / self.prior_std
+            r = jnp.concatenate([r, w * (theta - self.prior_mean)])
+        return r, ok
 
     def loss(self, theta, keys):
         r, ok = self.residuals(theta, keys)
@@ -199,17 +206,28 @@ def _load_checkpoint(path: pathlib.Path, paths: tuple[str, ...], method: str) ->
     return state
 
 
-def _covariance(r: np.ndarray, jac: np.ndarray):
-    """Laplace covariance of theta (log values) from residuals and their Jacobian."""
-    m, n = jac.shape
-    s2 = HANN_ENBW * float(r @ r) / max(m - n, 1)
-    fisher = jac.T @ jac / s2
+def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float):
+    """Laplace covariance of theta (log values): the spectral part of the residuals
+    (the first m) and their Jacobian give the data's Fisher matrix, with the noise
+    variance estimated from the residuals; the prior adds 1 / prior_std^2.
+
+    Returns (posterior std of each theta, eigenvalues and eigenvectors of the data's
+    Fisher matrix).
+    """
+    rd, jd = r[:m], jac[:m]
+    n = jd.shape[1]
+    s2 = HANN_ENBW * float(rd @ rd) / max(m - n, 1)
+    fisher = jd.T @ jd / s2
     lam, vec = np.linalg.eigh(fisher)
-    floor = 1e-12 * max(float(lam.max()), 1e-300)
-    flat = lam <= floor  # directions the data do not constrain at all
-    var = (vec[:, ~flat] ** 2 / lam[~flat]).sum(axis=1)
-    var[(np.abs(vec[:, flat]) > 1e-6).any(axis=1)] = np.inf
-    return np.sqrt(var), lam, vec
+    if math.isfinite(prior_std):
+        std = np.sqrt(np.diag(np.linalg.inv(fisher + np.eye(n) / prior_std**2)))
+    else:
+        floor = 1e-12 * max(float(lam.max()), 1e-300)
+        flat = lam <= floor  # directions the data do not constrain at all
+        var = (vec[:, ~flat] ** 2 / lam[~flat]).sum(axis=1)
+        var[(np.abs(vec[:, flat]) > 1e-6).any(axis=1)] = np.inf
+        std = np.sqrt(var)
+    return std, lam, vec
 
 
 def fit(
@@ -224,6 +242,7 @@ def fit(
     seeds: int = 4,
     seed: int = 0,
     learning_rate=0.05,
+    prior_std: float = 1.0,
     optimizer: optax.GradientTransformation | None = None,
     resample: bool | None = None,
     patience: int = 15,
@@ -254,6 +273,11 @@ def fit(
         learning_rate: Adam's rate in log units (0.05 = 5 % per step at most,
             roughly) or an optax schedule (step -> rate).
         optimizer: any optax optimiser instead of Adam.
+        prior_std: std [log units] of a weak Gaussian prior on each parameter about
+            its start (default 1: a factor e), weighted as if the spectral residuals
+            were 1 dB rms and independent every `HANN_ENBW` bins. It keeps what the
+            data do not constrain near its start instead of wandering to the bounds;
+            ``math.inf`` removes it.
         resample: draw fresh slip seeds every step (default True for Adam, False
             for LM, which needs a deterministic objective).
         patience, tol: stop when the loss has not improved by a relative ``tol``
@@ -287,7 +311,9 @@ def fit(
         raise ParameterError(
             f"duration={duration} s gives {plan.n_out} samples, fewer than nperseg={need}"
         )
-    problem = _Problem(rig, space, target, plan, dt_used)
+    if not (prior_std > 0):
+        raise ParameterError(f"prior_std must be > 0 (inf: no prior), got {prior_std!r}")
+    problem = _Problem(rig, jnp.zeros(space.size), space, target, plan, dt_used, prior_std)
     t_start = time.perf_counter()
     fixed = _keys(seed, 0, seeds)  # the seeds of the start/final evaluations (and LM)
 
@@ -295,6 +321,7 @@ def fit(
     if not bool(jnp.all(jnp.isfinite(theta0))):
         raise ParameterError("start values must be positive and finite")
     theta = space.clip(theta0)
+    problem = eqx.tree_at(lambda p: p.prior_mean, problem, theta)
     history: list[float] = []
     step0 = 0
     ckpt = pathlib.Path(checkpoint) if checkpoint is not None else None
@@ -401,10 +428,11 @@ def fit(
 
     r, jac, ok = _residuals_and_jacobian(problem, theta, fixed)
     r, jac = np.asarray(r), np.asarray(jac)
-    rel_std, lam_f, vec = _covariance(r, jac)
+    rel_std, lam_f, vec = _covariance(r, jac, target.n_residuals, prior_std)
     fitted = space.values(theta)
+    loose = min(UNCONSTRAINED_STD, 0.5 * prior_std)  # the data halve the prior's std, or not
     status = [
-        "identified" if s < IDENTIFIED_STD else "weak" if s < UNCONSTRAINED_STD else "unconstrained"
+        "identified" if s < IDENTIFIED_STD else "weak" if s < loose else "unconstrained"
         for s in rel_std
     ]
     out = rig
@@ -422,7 +450,7 @@ def fit(
         eigenvectors=vec,
         history=history,
         initial_loss=initial_loss,
-        final_loss=float(r @ r),
+        final_loss=float(r[: target.n_residuals] @ r[: target.n_residuals]),
         steps=step,
         wall_s=time.perf_counter() - t_start,
         method=method,

@@ -7,8 +7,9 @@ import numpy as np
 from jaxgear._spectra import welch_psd
 
 
-def plot_fit(measured, fs, initial, fitted, history, path, *, band, nperseg=1024, title=""):
-    """Write a two-panel figure.
+def plot_fit(measured, fs, initial, fitted, history, path=None, *, band, nperseg=1024, title=""):
+    """Two panels: the PSDs and the loss history. Written to ``path`` if given, else
+    returned (a matplotlib Figure, e.g. for a notebook).
 
     Args:
         measured: measured signal; initial, fitted: simulated signals (leading axes
@@ -16,9 +17,6 @@ def plot_fit(measured, fs, initial, fitted, history, path, *, band, nperseg=1024
         history: loss per step [dB^2].
         band: the fit band [Hz] (shaded).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.2), gridspec_kw={"width_ratios": [2.2, 1]})
@@ -46,5 +44,7 @@ def plot_fit(measured, fs, initial, fitted, history, path, *, band, nperseg=1024
     b.set_title("loss history")
     b.grid(alpha=0.3, which="both")
     fig.tight_layout()
+    if path is None:
+        return fig
     fig.savefig(path, dpi=110)
     plt.close(fig)

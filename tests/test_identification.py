@@ -136,9 +136,10 @@ def cwru_case():
 
 
 def _problem(case):
-    rig, target, space, _, _ = case
+    rig, target, space, _, start = case
     plan, dt = jg._simulate.make_plan(DUR, FS, dt=DT, channels=(rig.sensor,))
-    return _fit._Problem(rig, space, target, plan, dt)  # the fits' own compiled programs
+    # the fits' own compiled programs (prior about the start, default width)
+    return _fit._Problem(rig, jnp.asarray(space.theta(start)), space, target, plan, dt, 1.0)
 
 
 def test_gradients_match_finite_differences(cwru_case):
