@@ -253,6 +253,7 @@ def fit(
     checkpoint_every: int = 5,
     resume: bool = False,
     progress: bool = True,
+    covariance: bool = True,
     callback=None,
 ) -> FitResult:
     """Fit the parameters of ``space`` so that ``rig`` simulates ``target``'s spectra.
@@ -286,6 +287,8 @@ def fit(
         checkpoint: file (.npz) to save the fit's state to every
             ``checkpoint_every`` steps; with ``resume``, a fit starts from it.
         progress: show a progress bar (stderr).
+        covariance: compute the Laplace covariance at the end (one Jacobian); without
+            it ``std`` is NaN and ``status`` 'not computed'.
         callback: called as callback(step, loss, values) after each step.
 
     Returns:
@@ -426,15 +429,26 @@ def fit(
     if bar is not None:
         bar.close()
 
-    r, jac, ok = _residuals_and_jacobian(problem, theta, fixed)
-    r, jac = np.asarray(r), np.asarray(jac)
-    rel_std, lam_f, vec = _covariance(r, jac, target.n_residuals, prior_std)
     fitted = space.values(theta)
-    loose = min(UNCONSTRAINED_STD, 0.5 * prior_std)  # the data halve the prior's std, or not
-    status = [
-        "identified" if s < IDENTIFIED_STD else "weak" if s < loose else "unconstrained"
-        for s in rel_std
-    ]
+    if covariance:
+        r, jac, ok = _residuals_and_jacobian(problem, theta, fixed)
+        r, jac = np.asarray(r), np.asarray(jac)
+        rel_std, lam_f, vec = _covariance(r, jac, target.n_residuals, prior_std)
+        loose = min(UNCONSTRAINED_STD, 0.5 * prior_std)  # the data halve the prior's std, or not
+        status = [
+            "identified" if s < IDENTIFIED_STD else "weak" if s < loose else "unconstrained"
+            for s in rel_std
+        ]
+        final = r[: target.n_residuals]
+        final_loss = float(final @ final)
+    else:
+        n = space.size
+        rel_std, lam_f, vec = np.full(n, np.nan), np.full(n, np.nan), np.full((n, n), np.nan)
+        status = ["not computed"] * n
+        final_loss = float(_loss(problem, theta, fixed)[0])
+        if math.isfinite(prior_std):  # the spectral part only
+            d = np.asarray(theta) - np.asarray(problem.prior_mean)
+            final_loss -= HANN_ENBW / target.n_residuals / prior_std**2 * float(d @ d)
     out = rig
     for p, v in zip(space.paths, fitted):
         out = set_path(out, p, float(v))
@@ -450,7 +464,7 @@ def fit(
         eigenvectors=vec,
         history=history,
         initial_loss=initial_loss,
-        final_loss=float(r[: target.n_residuals] @ r[: target.n_residuals]),
+        final_loss=final_loss,
         steps=step,
         wall_s=time.perf_counter() - t_start,
         method=method,

@@ -215,6 +215,7 @@ def test_adam_checkpoint_resume_is_exact(cwru_case, tmp_path):
         dt=DT,
         seeds=SEEDS,
         progress=False,
+        covariance=False,
         checkpoint_every=1,
     )
     a = idf.fit(rig, target, steps=3, checkpoint=tmp_path / "a.npz", **kw)
@@ -252,11 +253,13 @@ def test_nan_guard_rejects_steps_and_shrinks_the_rate(cwru_case, monkeypatch, ca
         dt=DT,
         seeds=SEEDS,
         progress=False,
+        covariance=False,
     )
     assert res.message == "stopped: repeated non-finite steps"
     assert all(np.isnan(h) for h in res.history) and len(res.history) == 10
     np.testing.assert_allclose(res.fitted, start, rtol=1e-12)  # nothing moved
     assert "rejected, rate x0.5" in capsys.readouterr().err
+    assert res.status == ["not computed"] * space.size and np.isfinite(res.final_loss)
 
 
 def test_lm_recovers_known_unsw_parameters():
