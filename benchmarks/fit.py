@@ -42,7 +42,9 @@ def synthetic(a):
     rig = with_excitation(jg.rig(a.rig), 20000.0, a.force_psd)
     paths = a.params.split(",") if a.params else list(idf.fittable_paths(rig))
     t0 = time.perf_counter()
-    sig = jg.simulate(rig, duration=a.measured_s, fs=fs, seed=1001, noise_std=a.noise, noise_seed=9)
+    sig = jg.simulate(
+        rig, duration=a.measured_s, fs=fs, dt=a.dt, seed=1001, noise_std=a.noise, noise_seed=9
+    )
     target = idf.make_target(
         sig.accel, fs, band=(500.0, 20000.0), nperseg=a.nperseg, noise_std=a.noise
     )
@@ -60,6 +62,7 @@ def synthetic(a):
         duration=a.duration,
         seeds=a.seeds,
         learning_rate=a.lr,
+        dt=a.dt,
         progress=True,
     )
     rows = {}
@@ -210,6 +213,7 @@ def main():
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--predict-s", type=float, default=2.0)
     ap.add_argument("--out-dir", default="docs")
+    ap.add_argument("--dt", type=float, default=jg.DEFAULT_DT, help="integration step [s]")
     ap.add_argument("--json", help="also write the JSON here")
     a = ap.parse_args()
     result = synthetic(a) if a.case == "synthetic" else real(a)
