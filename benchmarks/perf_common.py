@@ -44,29 +44,38 @@ def paper_rig(name: str = "unsw"):
 
 
 def compile_timed(jitted, *args):
-    """(compiled executable, compile seconds): trace, lower and compile, no run."""
-    t0 = time.perf_counter()
+    """(compiled executable, compile wall seconds, compile CPU seconds): trace, lower
+    and compile, no run."""
+    t0, c0 = time.perf_counter(), time.process_time()
     compiled = jitted.lower(*args).compile()
-    return compiled, time.perf_counter() - t0
+    return compiled, time.perf_counter() - t0, time.process_time() - c0
 
 
 def run_timed(compiled, *args, repeats: int = 3):
-    """(last output, run times [s]) of ``repeats`` calls, each blocked until ready."""
+    """(last output, (wall times, CPU times) [s]) of ``repeats`` calls, each blocked
+    until ready. CPU time is this process's, all threads (``time.process_time``): on a
+    machine shared with other jobs it is the better estimate of the unloaded wall time
+    of single-threaded work."""
     import jax
 
-    times, out = [], None
+    walls, cpus, out = [], [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = jax.block_until_ready(compiled(*args))
-        times.append(time.perf_counter() - t0)
-    return out, times
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return out, (walls, cpus)
 
 
-def summary(times: list[float]) -> dict:
+def summary(times) -> dict:
+    """Medians and all values of (wall times, CPU times)."""
+    walls, cpus = times
     return {
-        "run_s_median": round(statistics.median(times), 4),
-        "run_s_all": [round(t, 4) for t in times],
-        "repeats": len(times),
+        "run_s_median": round(statistics.median(walls), 4),
+        "cpu_s_median": round(statistics.median(cpus), 4),
+        "run_s_all": [round(t, 4) for t in walls],
+        "cpu_s_all": [round(t, 4) for t in cpus],
+        "repeats": len(walls),
     }
 
 

@@ -51,11 +51,11 @@ def case(rig, duration: float, batch: int | None, repeats: int) -> dict:
 
         fn = jax.jit(jax.vmap(member))
         args = (jnp.linspace(0.3e-3, 0.5e-3, batch), jax.random.split(jax.random.key(0), batch))
-    compiled, compile_s = compile_timed(fn, *args)
+    compiled, compile_s, compile_cpu = compile_timed(fn, *args)
     _, times = run_timed(compiled, *args, repeats=repeats)
     n = 1 if batch is None else batch
     s = summary(times)
-    run_s = s["run_s_median"]
+    run_s, cpu_s = s["run_s_median"], s["cpu_s_median"]
     integrated = plan.n_steps * float(dt)
     out = {
         "program": "single" if batch is None else "vmap",
@@ -64,11 +64,14 @@ def case(rig, duration: float, batch: int | None, repeats: int) -> dict:
         "integrated_s": round(integrated, 6),
         "steps": plan.n_steps,
         "compile_s": round(compile_s, 2),
+        "compile_cpu_s": round(compile_cpu, 2),
         **s,
         "per_trajectory_s": round(run_s / n, 4),
         "simulated_s_per_wall_s": round(duration * n / run_s, 5),
         "wall_s_per_integrated_s": round(run_s / n / integrated, 4),
+        "cpu_s_per_integrated_s": round(cpu_s / n / integrated, 4),
         "us_per_step_per_trajectory": round(run_s / n / plan.n_steps * 1e6, 3),
+        "cpu_us_per_step_per_trajectory": round(cpu_s / n / plan.n_steps * 1e6, 3),
     }
     log(out)
     return out

@@ -128,7 +128,7 @@ def main():
     have_target = target_file.exists()
     target = jnp.asarray(np.load(target_file)) if have_target else jnp.zeros(n_bins)
     assert target.shape == (n_bins,), "stale target file"
-    compiled, compile_s = compile_timed(fn, theta, target)
+    compiled, compile_s, compile_cpu = compile_timed(fn, theta, target)
     mem["after_compile"] = memory_mb()
     if not have_target:  # the target: the forward program at THETA_TARGET
         log("computing the target spectrum")
@@ -153,6 +153,7 @@ def main():
             "forward_mode": "diffrax.ForwardMode(), jax.jvp vmapped over 4 directions",
         }[a.mode],
         "compile_s": round(compile_s, 2),
+        "compile_cpu_s": round(compile_cpu, 2),
         **summary(times),
         "loss": float(value),
         "grad": None if grad is None else [float(g) for g in np.asarray(grad)],

@@ -49,11 +49,11 @@ def worker(bits: int, duration: float, rig_name: str, out: str) -> None:
     t0 = time.perf_counter()
     compiled = fn.lower(rig, jax.random.key(0)).compile()
     compile_s = time.perf_counter() - t0
-    times = []
-    for _ in range(1):  # one 1 s run each; perf_forward.py times float64 properly
-        t0 = time.perf_counter()
-        acc, ok = jax.block_until_ready(compiled(rig, jax.random.key(0)))
-        times.append(time.perf_counter() - t0)
+    # one run each; perf_forward.py times float64 properly
+    t0, c0 = time.perf_counter(), time.process_time()
+    acc, ok = jax.block_until_ready(compiled(rig, jax.random.key(0)))
+    times = [time.perf_counter() - t0]
+    cpu = time.process_time() - c0
     _, eq_ok = static_equilibrium(rig, draw_slips(rig, jax.random.key(0)))
     np.savez(
         out,
@@ -66,6 +66,7 @@ def worker(bits: int, duration: float, rig_name: str, out: str) -> None:
                 "finite": bool(np.all(np.isfinite(np.asarray(acc)))),
                 "compile_s": round(compile_s, 2),
                 "run_s_all": [round(t, 3) for t in times],
+                "cpu_s": round(cpu, 3),
             }
         ),
     )

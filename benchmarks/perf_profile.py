@@ -12,6 +12,9 @@ All on the UNSW paper case, float64, ``--evals`` evaluations inside one compiled
   ``jax.vmap`` at several batch sizes;
 - ``numpy``: one evaluation of the NumPy reference (``jaxgear._reference``).
 
+Costs are CPU time of this process (best of 3), which other jobs on a shared machine
+disturb far less than wall time; ``wall_us_per_eval`` is given beside it.
+
     python benchmarks/perf_profile.py [--evals 10000]
 """
 
@@ -67,12 +70,14 @@ def scan_cost(fn, q0, n: int, batch: int | None = None) -> dict:
     if batch is not None:
         loop = jax.vmap(loop)
         q0 = jnp.broadcast_to(q0, (batch,) + q0.shape)
-    compiled, compile_s = compile_timed(jax.jit(loop), q0)
-    _, times = run_timed(compiled, q0, repeats=3)
-    per = min(times) / n / (batch or 1)
-    return {"us_per_eval": round(per * 1e6, 3), "compile_s": round(compile_s, 2)} | (
-        hlo_counts(compiled) if batch is None else {}
-    )
+    compiled, compile_s, _ = compile_timed(jax.jit(loop), q0)
+    _, (walls, cpus) = run_timed(compiled, q0, repeats=3)
+    per = 1e6 / n / (batch or 1)
+    return {
+        "us_per_eval": round(min(cpus) * per, 3),  # CPU time: robust to other jobs
+        "wall_us_per_eval": round(min(walls) * per, 3),
+        "compile_s": round(compile_s, 2),
+    } | (hlo_counts(compiled) if batch is None else {})
 
 
 def vmapped_bearings(rig, slips, index):
@@ -162,17 +167,18 @@ def main():
 
         return jax.lax.scan(body, (q0, jnp.zeros_like(q0)), jnp.arange(a.evals, dtype=float))[1]
 
-    compiled, c_s = compile_timed(jax.jit(rk4_scan), q0)
-    _, times = run_timed(compiled, q0, repeats=3)
-    scan_us = min(times) / a.evals * 1e6
+    compiled, c_s, _ = compile_timed(jax.jit(rk4_scan), q0)
+    _, (_, cpus) = run_timed(compiled, q0, repeats=3)
+    scan_us = min(cpus) / a.evals * 1e6
     # a record of about `evals` steps (plus the filter's padding; settle=0 would make
     # trajectory slice its record from index -1, so a short settling time is kept)
     plan, dt = make_plan(a.evals * DEFAULT_DT, FS, settle=1e-3, channels=(rig.sensor,))
     traj = jax.jit(lambda r: trajectory(r, jax.random.key(0), jnp.asarray(dt), plan)[0])
-    compiled, c_d = compile_timed(traj, rig)
-    _, times = run_timed(compiled, rig, repeats=3)
+    compiled, c_d, _ = compile_timed(traj, rig)
+    _, (_, cpus) = run_timed(compiled, rig, repeats=3)
     doc["step"] = {
-        "diffrax_us_per_step": round(min(times) / plan.n_steps * 1e6, 3),
+        "timing": "CPU time per step, best of 3",
+        "diffrax_us_per_step": round(min(cpus) / plan.n_steps * 1e6, 3),
         "plain_scan_us_per_step": round(scan_us, 3),
         "steps_diffrax": plan.n_steps,
         "compile_s": {"diffrax": round(c_d, 2), "plain_scan": round(c_s, 2)},
@@ -185,10 +191,10 @@ def main():
     model = reference_model(rig, slips)
     y = np.concatenate([reference_equilibrium(model), np.zeros(model.n)])
     model.rhs(0.1, y)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for i in range(2000):
         model.rhs(1e-6 * i, y)
-    doc["numpy"] = {"us_per_eval": round((time.perf_counter() - t0) / 2000 * 1e6, 2)}
+    doc["numpy"] = {"us_per_eval": round((time.process_time() - t0) / 2000 * 1e6, 2)}
     doc["machine_after"] = machine()["loadavg_1_5_15"]
     emit(doc)
 

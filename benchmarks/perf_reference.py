@@ -29,7 +29,17 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp
 import numpy as np
-from perf_common import FS, compile_timed, emit, log, machine, paper_rig, psd_difference, run_timed
+from perf_common import (
+    FS,
+    compile_timed,
+    emit,
+    log,
+    machine,
+    paper_rig,
+    psd_difference,
+    run_timed,
+    summary,
+)
 
 from jaxgear._reference import reference_solve
 from jaxgear._simulate import DEFAULT_DT, make_plan, trajectory
@@ -44,15 +54,14 @@ RTOLS = {
 def jaxgear_run(rig, duration, dt, repeats):
     plan, dt_used = make_plan(duration, FS, dt=dt, channels=(rig.sensor,))
     fn = jax.jit(lambda r, k: trajectory(r, k, jnp.asarray(dt_used), plan)[0][:, 0])
-    compiled, compile_s = compile_timed(fn, rig, jax.random.key(0))
+    compiled, compile_s, _ = compile_timed(fn, rig, jax.random.key(0))
     out, times = run_timed(compiled, rig, jax.random.key(0), repeats=repeats)
     return np.asarray(out), {
         "dt": dt_used,
         "steps": plan.n_steps,
         "integrated_s": plan.n_steps * dt_used,
         "compile_s": round(compile_s, 2),
-        "run_s_median": round(statistics.median(times), 4),
-        "run_s_all": [round(t, 4) for t in times],
+        **summary(times),
     }
 
 
@@ -74,6 +83,7 @@ def main():
         x, info = jaxgear_run(rig, a.duration, DEFAULT_DT * factor, a.repeats)
         info["error"] = psd_difference(x, truth)
         info["wall_s_per_integrated_s"] = round(info["run_s_median"] / info["integrated_s"], 3)
+        info["cpu_s_per_integrated_s"] = round(info["cpu_s_median"] / info["integrated_s"], 3)
         log("jaxgear", info)
         doc["jaxgear"].append(info)
     default = next(r for r in doc["jaxgear"] if abs(r["dt"] / DEFAULT_DT - 1) < 0.1)
@@ -91,7 +101,9 @@ def main():
                 "nfev": r.nfev,
                 "wall_s": round(r.wall_s, 3),
                 "integrated_s": r.simulated_s,
+                "cpu_s": round(r.cpu_s, 3),
                 "wall_s_per_integrated_s": round(r.wall_s / r.simulated_s, 2),
+                "cpu_s_per_integrated_s": round(r.cpu_s / r.simulated_s, 2),
                 "error": psd_difference(r.accel, truth),
             }
             log("scipy", row)
@@ -112,8 +124,10 @@ def main():
                 "rtol": best["rtol"],
                 "error": best["error"],
                 "wall_s_all": [best["wall_s"]],
+                "cpu_s_all": [best["cpu_s"]],
                 "integrated_s": best["integrated_s"],
                 "wall_s_per_integrated_s": best["wall_s_per_integrated_s"],
+                "cpu_s_per_integrated_s": best["cpu_s_per_integrated_s"],
             }
         )
         log("matched", method, doc["matched"][method])
@@ -125,17 +139,24 @@ def main():
         for _ in range(a.repeats - 1):
             again = reference_solve(rig, a.duration, FS, method=fastest, rtol=m["rtol"])
             m["wall_s_all"].append(round(again.wall_s, 3))
-        m["wall_s_per_integrated_s"] = round(
-            statistics.median(m["wall_s_all"]) / m["integrated_s"], 2
-        )
+            m["cpu_s_all"].append(round(again.cpu_s, 3))
+        for kind in ("wall", "cpu"):
+            m[f"{kind}_s_per_integrated_s"] = round(
+                statistics.median(m[f"{kind}_s_all"]) / m["integrated_s"], 2
+            )
     doc["jaxgear_default"] = default
     doc["best_reference"], doc["ratio_short_record"] = None, None
     if matched:
         fastest = min(matched, key=lambda m: matched[m]["wall_s_per_integrated_s"])
         doc["best_reference"] = {"method": fastest, **matched[fastest]}
-        doc["ratio_short_record"] = round(
-            matched[fastest]["wall_s_per_integrated_s"] / default["wall_s_per_integrated_s"], 2
-        )
+        doc["ratio_short_record"] = {
+            kind: round(
+                matched[fastest][f"{kind}_s_per_integrated_s"]
+                / default[f"{kind}_s_per_integrated_s"],
+                2,
+            )
+            for kind in ("wall", "cpu")
+        }
     doc["accuracy_criterion"] = (
         "loosest rtol (with all tighter ones) whose max |PSD difference| (1-20 kHz, Welch "
         "1024) from jaxgear at dt/4 "

@@ -57,7 +57,7 @@ def plan(quick: bool, gpu: bool) -> dict:
             + ["--repeats", "1", "--repeats-long", "1"],
             "reference": ["--duration", "0.01", "--methods", "DOP853", "--rtols", "1e-6,1e-8"]
             + ["--repeats", "1"],
-            "gradient": {0.03: {"forward": 1, "reverse": 1, "forward_mode": 1}},
+            "gradient": {0.03: {"forward": 1, "reverse": 1}},
             "precision": ["--duration", "0.05"],
         }
     forward = ["--duration", "1.0", "--batch-duration", "0.1", "--batches", "1,8,64"]
@@ -74,6 +74,19 @@ def plan(quick: bool, gpu: bool) -> dict:
     }
 
 
+def _target(wall, cpu, target: str, ok, how: str) -> dict:
+    """A target row: the value from wall time and from CPU time, and whether each meets
+    it (CPU time is the better estimate of an unloaded machine's wall time)."""
+    return {
+        "value": round(wall, 4),
+        "value_cpu": None if cpu is None else round(cpu, 4),
+        "target": target,
+        "met": bool(ok(wall)),
+        "met_cpu": None if cpu is None else bool(ok(cpu)),
+        "how": how,
+    }
+
+
 def check_targets(doc: dict) -> dict:
     """Each target of issue 8 with the measured value and whether it is met."""
     fwd = doc["forward"]["results"]
@@ -81,59 +94,62 @@ def check_targets(doc: dict) -> dict:
     out = {}
     ref = doc["reference"].get("best_reference")
     if ref:
-        speedup = ref["wall_s_per_integrated_s"] / single_long["wall_s_per_integrated_s"]
-        out["single_vs_scipy_speedup"] = {
-            "value": round(speedup, 2),
-            "target": f">= {TARGETS['single_vs_scipy_speedup_min']}",
-            "met": speedup >= TARGETS["single_vs_scipy_speedup_min"],
-            "how": f"{ref['method']} rtol {ref['rtol']} (matched accuracy) wall per integrated "
-            f"second / jaxgear single {single_long['duration_s']} s run's",
-        }
+        lo = TARGETS["single_vs_scipy_speedup_min"]
+        out["single_vs_scipy_speedup"] = _target(
+            ref["wall_s_per_integrated_s"] / single_long["wall_s_per_integrated_s"],
+            ref["cpu_s_per_integrated_s"] / single_long["cpu_s_per_integrated_s"],
+            f">= {lo}",
+            lambda v: v >= lo,
+            f"{ref['method']} rtol {ref['rtol']} (matched accuracy), time per integrated "
+            f"second / jaxgear's single {single_long['duration_s']} s run's",
+        )
     b64 = next((r for r in fwd if r["program"] == "vmap" and r["batch"] == 64), None)
     if b64:
-        frac = b64["per_trajectory_s"] / single_short["per_trajectory_s"]
-        out["batch64_per_trajectory_fraction"] = {
-            "value": round(frac, 4),
-            "target": "<= 0.125",
-            "met": frac <= TARGETS["batch64_per_trajectory_fraction_max"],
-            "how": f"per-trajectory time at batch 64 / single trajectory, "
-            f"{b64['duration_s']} s records",
-        }
+        hi = TARGETS["batch64_per_trajectory_fraction_max"]
+        out["batch64_per_trajectory_fraction"] = _target(
+            b64["per_trajectory_s"] / single_short["per_trajectory_s"],
+            b64["cpu_s_per_integrated_s"] / single_short["cpu_s_per_integrated_s"],
+            "<= 0.125",
+            lambda v: v <= hi,
+            f"per-trajectory time at batch 64 / single trajectory, {b64['duration_s']} s records",
+        )
     grads = doc["gradient"]
     for dur, modes in grads.items():
-        base = modes["forward"]["run_s_median"]
+        base = modes["forward"]
         for mode in ("reverse", "forward_mode", "reverse_all_steps"):
             if mode in modes:
-                r = modes[mode]["run_s_median"] / base
-                out[f"grad_over_forward_{mode}_{dur}s"] = {
-                    "value": round(r, 2),
-                    "target": "<= 4",
-                    "met": r <= TARGETS["grad_over_forward_max"],
-                    "how": modes[mode]["adjoint"],
-                }
+                m = modes[mode]
+                out[f"grad_over_forward_{mode}_{dur}s"] = _target(
+                    m["run_s_median"] / base["run_s_median"],
+                    m["cpu_s_median"] / base["cpu_s_median"],
+                    "<= 4",
+                    lambda v: v <= TARGETS["grad_over_forward_max"],
+                    m["adjoint"],
+                )
     long = grads.get("1.0", {})
     if "reverse" in long:
         mem = long["reverse"]["peak_rss_mb"]
-        out["grad_memory_1s_mb"] = {
-            "value": mem,
-            "target": "< 2048",
-            "met": mem < TARGETS["grad_memory_1s_mb_max"],
-            "how": "peak RSS of the process (compilation included), reverse mode, 1 s",
-        }
-    c_fwd = max(r["compile_s"] for r in fwd)
-    out["compile_forward_s"] = {
-        "value": c_fwd,
-        "target": "< 60",
-        "met": c_fwd < TARGETS["compile_forward_s_max"],
-        "how": "largest compile time of the forward programs (single and vmapped)",
-    }
-    c_grad = max(m["reverse"]["compile_s"] for m in grads.values() if "reverse" in m)
-    out["compile_gradient_s"] = {
-        "value": c_grad,
-        "target": "< 120",
-        "met": c_grad < TARGETS["compile_gradient_s_max"],
-        "how": "largest compile time of the value_and_grad programs (reverse mode)",
-    }
+        out["grad_memory_1s_mb"] = _target(
+            mem,
+            None,
+            "< 2048",
+            lambda v: v < TARGETS["grad_memory_1s_mb_max"],
+            "peak RSS of the process (compilation included), reverse mode, 1 s",
+        )
+    out["compile_forward_s"] = _target(
+        max(r["compile_s"] for r in fwd),
+        max(r["compile_cpu_s"] for r in fwd),
+        "< 60",
+        lambda v: v < TARGETS["compile_forward_s_max"],
+        "largest wall time to compile a forward program (single and vmapped)",
+    )
+    out["compile_gradient_s"] = _target(
+        max(m["reverse"]["compile_s"] for m in grads.values() if "reverse" in m),
+        max(m["reverse"]["compile_cpu_s"] for m in grads.values() if "reverse" in m),
+        "< 120",
+        lambda v: v < TARGETS["compile_gradient_s_max"],
+        "largest wall time to compile a value_and_grad program (reverse mode)",
+    )
     p = doc["precision"]
     out["float32_within_0.5_db"] = {
         "value": {"psd_max_db": p["psd"]["max_abs_diff_db"], "lines_db": p["lines"]["abs_diff_db"]},

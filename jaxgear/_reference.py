@@ -600,6 +600,7 @@ class ReferenceResult:
         fs: output rate [Hz].
         nfev: right-hand-side evaluations.
         wall_s: wall time of the integration (not of building the model) [s].
+        cpu_s: CPU time of this process over the same span [s].
         simulated_s: integrated time span, settling included [s].
     """
 
@@ -607,6 +608,7 @@ class ReferenceResult:
     fs: float
     nfev: int
     wall_s: float
+    cpu_s: float
     simulated_s: float
     method: str
     rtol: float
@@ -677,7 +679,7 @@ def reference_solve(
     n_pad = 0 if plan.n_sub == 1 else FIR_HALF * plan.n_sub
     # jaxgear's saved samples: the step ends (n_settle - n_pad) dt ... (n_steps - 1) dt
     t_grid = dt_used * np.arange(plan.n_settle - n_pad, plan.n_steps)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sol = scipy.integrate.solve_ivp(
         model.rhs,
         (0.0, float(t_grid[-1])),
@@ -695,7 +697,7 @@ def reference_solve(
     else:  # only springs act on the sensor: vectorised over the whole record
         q, v = sol.y[:n], sol.y[n:]
         acc = (model.f_static[s] - model.k[s] @ q - model.c[s] @ v) / model.mass[s]
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if plan.n_sub > 1:
         acc = np.convolve(acc, fir_taps(plan.n_sub, FIR_HALF), mode="valid")[:: plan.n_sub]
     return ReferenceResult(
@@ -703,6 +705,7 @@ def reference_solve(
         fs=float(fs),
         nfev=int(sol.nfev),
         wall_s=wall,
+        cpu_s=cpu,
         simulated_s=float(t_grid[-1]),
         method=method,
         rtol=float(rtol),
