@@ -1579,12 +1579,18 @@ noise_std = 0.05          # white measurement noise std [m/s^2] (default 0)
 # "fault.in_a.kind" = ["none", "inner"]            # fault.BLOCK.FIELD: another bearing
 
 [random]                  # independent draws per sample
-speed = { dist = "uniform", low = 8.0, high = 12.0 }    # shaft speed [Hz]
-load = { dist = "normal", mean = 200.0, std = 30.0, low = 120.0, high = 280.0 }  # [N m]
+speed = { dist = "uniform", low = 8.0, high = 12.0 }  # = operating.shaft_hz [Hz]
+load = { dist = "normal", mean = 200.0, std = 30.0, low = 120.0, high = 280.0 }  # torque, N m
 "blocks.out_a.res_k" = { dist = "loguniform", low = 6e9, high = 1.2e10 }  # [N/m]
-slip_seed = { dist = "integers", low = 0, high = 1000000 }  # default: drawn like this
-# "fault.ball" = { dist = "choice", values = [0, 3, 6] }    # choice: optional p = [...]
-# "fault.angle" unset: an outer-race fault sits at the centre of the load zone
+slip_seed = { dist = "integers", low = 0, high = 1000000 }  # default: 0..2**31-1
+# noise_seed = { dist = "integers", low = 0, high = 1000 }  # default: as slip_seed
+# "fault.ball" = { dist = "choice", values = [0, 3, 6], p = [0.5, 0.25, 0.25] }
+#
+# Other fault fields (fault.FIELD or fault.BLOCK.FIELD): depth [m] (0.5 mm),
+# angle [rad] (unset: an outer-race fault sits at the centre of the load zone),
+# ball (0), edge (0.2), equal_depths (false), seed (an extended fault's roughness;
+# default: the sample's slip_seed). Distributions: uniform, loguniform, normal
+# (mean, std, optional low/high truncation), choice (values, optional p), integers.
 """
 
 
