@@ -10,6 +10,15 @@ from ._components import pedestal_block as pedestal_block
 from ._contact import bearing_force as bearing_force
 from ._contact import contact_loads as contact_loads
 from ._contact import smooth_positive as smooth_positive
+from ._dataset import DatasetSpec as DatasetSpec
+from ._dataset import SampleDataset as SampleDataset
+from ._dataset import build_dataset as build_dataset
+from ._dataset import example_spec as example_dataset_spec
+from ._dataset import generate_sample as generate_sample
+from ._dataset import load_spec as load_dataset_spec
+from ._dataset import open_dataset as open_dataset
+from ._dataset import parse_spec as parse_dataset_spec
+from ._dataset import sample_rig as sample_rig
 from ._diagnostics import Diagnosis as Diagnosis
 from ._diagnostics import diagnose as diagnose
 from ._errors import JaxgearError as JaxgearError

@@ -51,9 +51,6 @@ def plot_signal(accel, fs: float, freqs: FaultFrequencies, band, path: str, titl
         freqs: fault frequencies to mark. band: (low, high) [Hz] for the envelope.
         path: output image path (the format follows the extension).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     x = np.asarray(accel)
@@ -81,9 +78,6 @@ def plot_diagnosis(
 ):
     """Save a 3-panel figure: kurtogram map with the chosen band, PSD, and the SES of
     the chosen band with fault lines (solid), harmonics and sidebands (dotted)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(3, 1, figsize=(9, 10), constrained_layout=True)
@@ -120,9 +114,6 @@ def plot_diagnosis(
 
 def plot_psd_comparison(a, b, fs: float, path: str, labels=("a", "b"), nperseg: int = 2048):
     """Save the Welch PSDs of two signals in dB, and their difference."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     f, pa = welch_psd(np.asarray(a), fs, nperseg)

@@ -101,6 +101,8 @@ def _say(msg: str) -> None:
 
 
 def _build_rig(a):
+    import equinox as eqx
+
     import jaxgear as jg
     from jaxgear._params import load_config, parse_assignment, set_path
     from jaxgear._rig import sensor_block
@@ -116,7 +118,7 @@ def _build_rig(a):
         rig = jg.rig(a.rig)
     block = sensor_block(rig)
     if a.bearing:
-        rig = set_path(rig, f"blocks.{block}.geometry", jg.bearing(a.bearing))
+        rig = eqx.tree_at(lambda r: r.blocks[block].geometry, rig, jg.bearing(a.bearing))
     if a.shaft_hz is not None:
         rig = set_path(rig, "operating.shaft_hz", a.shaft_hz)
     if a.fault != "none" or a.fault_width_mm is not None:
