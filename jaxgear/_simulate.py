@@ -122,7 +122,7 @@ def draw_slips(rig: Rig, key) -> dict[str, SlipPattern]:
 def static_equilibrium(rig: Rig, slips, lin: LinearSystem | None = None):
     """Static displacement q with K q - F_bearing(0, q) - F_mesh(0, q) = F_static [m].
 
-    Faults are left out (the state before the first fault is met).
+    Faults, bearing and gear, are left out (the state before the first fault is met).
     Newton's method (optimistix) from the linear solution with the bearings
     replaced by stiff springs; differentiable by the implicit function theorem.
 
@@ -138,6 +138,9 @@ def static_equilibrium(rig: Rig, slips, lin: LinearSystem | None = None):
         rig,
         [jnp.zeros_like(b.fault.width) for b in rig.blocks.values()],
     )
+    if rig.meshes:  # likewise the tooth faults (a cracked pair in mesh at t = 0 stalls Newton)
+        teeth = lambda r: [x for m in r.meshes.values() for x in (m.spall_depth, m.crack_ratio)]
+        rig = eqx.tree_at(teeth, rig, [jnp.zeros_like(x) for x in teeth(rig)])
     k_guess = lin.k
     for name, b in rig.blocks.items():
         # linearised contact: about n/2 balls loaded, 1.5 kb d^0.5 at d ~ 2 um
