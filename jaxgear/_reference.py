@@ -9,24 +9,27 @@ mass, stiffness and damping matrices are assembled again from the component list
 and the Hertz contacts (seed eqs 1-3), ball slip (eq 4), localized and extended
 faults (eqs 5-11) and the gear mesh element are re-implemented from their
 definitions in ``_contact.py``, ``_slip.py``, ``_faults.py`` and ``_mesh.py``.
-Two things are taken from jaxgear on purpose, so that a reference run and a jaxgear
-run see the same experiment: the slip random numbers (`jaxgear._simulate.draw_slips`)
-and the gear-mesh stiffness table (the potential-energy spline coefficients; the
-table is data, not part of the equations of motion).
+Three things are taken from jaxgear on purpose, so that a reference run and a jaxgear
+run see the same experiment: the slip random numbers (`jaxgear._simulate.draw_slips`),
+the random bearing-excitation knots (`jaxgear._excitation.draw_excitation`, off by
+default) and the gear-mesh stiffness table (the potential-energy spline coefficients;
+the table is data, not part of the equations of motion).
 
 Differences from the JAX code, all below 1e-12 relative: ball angles use ``np.cos``
 and ``np.sin`` of the full angle (jaxgear uses angle addition and a Taylor series of
-the slip, error < slip^7/5040 ~ 1e-20); the mesh stiffness interpolation in load is
-folded into the spline coefficients once (the load is constant). The smooth
+the slip, error < slip^7/5040 ~ 1e-20); the slip spline's cubic coefficients are
+formed once per knot interval; the mesh stiffness interpolation in load is folded
+into the spline coefficients once (the load is constant). The smooth
 contact ramp is the same, ``d_+ = (d + sqrt(d^2 + eps^2)) / 2`` with the
 cancellation-free form below onset.
 
 Integrator choice: the state has a 15 kHz sprung-mass mode that the output must
-resolve, so the problem is not stiff in the sense that matters (an implicit method
-cannot take longer steps than accuracy allows) and an explicit high-order
-Runge-Kutta pair with error control is the natural pick. ``DOP853`` needs the
-fewest right-hand-side evaluations at tight tolerances; ``RK45`` and ``LSODA`` are
-also accepted and compared in ``benchmarks/perf_reference.py``.
+resolve, so accuracy, not stability, sets the step (the problem is not stiff in the
+sense that matters) and an explicit high-order Runge-Kutta pair with error control is
+the natural pick. Measured on the UNSW paper case (``benchmarks/perf_reference.py``,
+docs/perf.md), ``DOP853`` needs the fewest right-hand-side evaluations for a given
+accuracy (57k for 0.07 s at rtol 3e-7, matching jaxgear's default step; RK45 needs 108k
+at rtol 1e-7 and LSODA 676k at 1e-6), so it is the default.
 """
 
 from __future__ import annotations

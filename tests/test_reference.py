@@ -1,7 +1,8 @@
 """The NumPy reference (``jaxgear._reference``) against the JAX vector field.
 
 At 20 random states near static equilibrium per case, for CWRU and UNSW, healthy and
-with every fault kind, gear tooth faults and the random bearing excitation, the two
+with every fault kind, several faults, gear tooth faults and the random bearing
+excitation, the two
 implementations give the same accelerations to 1e-9 of the size of the forces that
 are summed. Half of each faulty case's states are chosen where the fault acts (the
 reference with the fault removed disagrees there), so agreement is not vacuous.
@@ -33,6 +34,11 @@ def jax_accel(rig, slips, exc, t, q, v):
     return jax.vmap(lambda t, q, v: vector_field(t, (q, v), args)[1])(t, q, v)
 
 
+# one compiled program per rig structure instead of many op-by-op compilations
+_draw_slips = eqx.filter_jit(draw_slips)
+_draw_excitation = jax.jit(draw_excitation, static_argnums=(2, 3, 4))
+
+
 def _cwru(name):
     base = jg.rig("cwru")
     faults = {
@@ -54,10 +60,12 @@ def _cwru(name):
 
 def _unsw(name):
     base = jg.rig("unsw")
-    if name == "gear":  # tooth spall, root crack and transmission error on the pinion
+    if name == "gear_excitation":
+        # tooth spall, root crack and transmission error on the pinion, with the broadband
+        # random bearing forces (off by default) switched on: one compile for both
         m = base.meshes["mesh"]
         values = (2e-6, 0.3, 1e-6, 5.0)
-        return eqx.tree_at(
+        rig = eqx.tree_at(
             lambda r: [
                 r.meshes["mesh"].spall_depth,
                 r.meshes["mesh"].crack_ratio,
@@ -67,10 +75,9 @@ def _unsw(name):
             base,
             [jnp.asarray(v, dtype=m.spall_depth.dtype) for v in values],
         )
-    if name == "excitation":  # broadband random bearing forces (off by default)
-        op = dataclasses.replace(base.operating, force_band=5000.0)
+        op = dataclasses.replace(rig.operating, force_band=5000.0)
         op = eqx.tree_at(lambda o: o.force_psd, op, jnp.asarray(10.0))
-        return eqx.tree_at(lambda r: r.operating, base, op)
+        return eqx.tree_at(lambda r: r.operating, rig, op)
     faults = {
         "none": jg.fault("none"),
         "ball": jg.fault("ball", W["ball"]),  # the paper's case
@@ -84,7 +91,7 @@ def _unsw(name):
 
 CASES = [("cwru", c) for c in ("none", "outer", "inner", "ball", "ball_equal_depths")]
 CASES += [("cwru", c) for c in ("extended_outer", "extended_inner", "several")]
-CASES += [("unsw", c) for c in ("none", "ball", "outer", "inner", "gear", "excitation")]
+CASES += [("unsw", c) for c in ("none", "ball", "outer", "inner", "gear_excitation")]
 
 
 def _without_faults(model):
@@ -131,9 +138,9 @@ def built():
     out = {}
     for rig_name, case in CASES:
         rig = _cwru(case) if rig_name == "cwru" else _unsw(case)
-        slips = draw_slips(rig, jax.random.key(3))
+        slips = _draw_slips(rig, jax.random.key(3))
         op = rig.operating
-        exc = draw_excitation(jax.random.key(4), op.force_psd, op.force_band, 1.1, len(rig.blocks))
+        exc = _draw_excitation(jax.random.key(4), op.force_psd, op.force_band, 1.1, len(rig.blocks))
         out[rig_name, case] = (rig, slips, exc, reference_model(rig, slips, exc))
     return out
 
@@ -143,7 +150,7 @@ def test_vector_fields_agree(built, rig_name, case):
     rig, slips, exc, model = built[rig_name, case]
     rng = np.random.default_rng(CASES.index((rig_name, case)))
     q_eq = reference_equilibrium(model)
-    faulty = case not in ("none", "excitation")
+    faulty = case != "none"
     active, rest = _states(model, q_eq, rng, faulty)
     if faulty:
         assert len(active) == N_STATES // 2, f"fault acts at only {len(active)} sampled states"
@@ -159,12 +166,17 @@ def test_vector_fields_agree(built, rig_name, case):
         for i, (ti, qi, vi) in enumerate(active):
             ref0 = healthy.forces(ti, qi, vi) / healthy.mass
             assert np.max(np.abs(ours[i] - ref0) / _scale(model, ti, qi, vi)) > 1e-6
+    if exc is not None:  # and the excitation is not vacuous either
+        quiet = dataclasses.replace(model, excitation=None)
+        for i, (ti, qi, vi) in enumerate(states):
+            ref0 = quiet.forces(ti, qi, vi) / quiet.mass
+            assert np.max(np.abs(ours[i] - ref0) / _scale(model, ti, qi, vi)) > 1e-6
 
 
-@pytest.mark.parametrize("rig_name", ["cwru", "unsw"])
-def test_static_equilibrium_agrees(built, rig_name):
-    # jaxgear's Newton (optimistix) and scipy.optimize.root on the NumPy field
-    rig, slips, _, model = built[rig_name, "ball"]
+def test_static_equilibrium_agrees(built):
+    # jaxgear's Newton (optimistix) and scipy.optimize.root on the NumPy field (UNSW;
+    # CWRU's is checked within the whole run below)
+    rig, slips, _, model = built["unsw", "ball"]
     q, ok = static_equilibrium(rig, slips)
     assert bool(ok)
     q_ref = reference_equilibrium(model)
