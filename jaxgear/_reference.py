@@ -555,11 +555,13 @@ def reference_model(rig: Rig, slips, excitation=None) -> ReferenceModel:
 def reference_equilibrium(model: ReferenceModel) -> np.ndarray:
     """Static displacement of the healthy rig at t = 0 [m], by ``scipy.optimize.root``.
 
-    As in jaxgear, faults are left out (the state before the first fault is met).
+    As in jaxgear, faults, bearing and gear, are left out (the state before the first
+    fault is met); the transmission error input stays.
     The starting point is the linear solution with each bearing replaced by a
     spring of its Hertz stiffness at 2 um (about half the balls loaded).
     """
-    healthy = dataclasses.replace(model, faults=(), excitation=None)
+    meshes = tuple(dataclasses.replace(m, spall_depth=0.0, crack_ratio=0.0) for m in model.meshes)
+    healthy = dataclasses.replace(model, faults=(), meshes=meshes, excitation=None)
     k0 = model.k.copy()
     b, br = model.balls, model.bearings
     for bi in range(len(br.names)):

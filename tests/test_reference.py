@@ -174,12 +174,17 @@ def test_vector_fields_agree(built, rig_name, case):
 
 
 def test_static_equilibrium_agrees(built):
-    # jaxgear's Newton (optimistix) and scipy.optimize.root on the NumPy field (UNSW;
-    # CWRU's is checked within the whole run below)
-    rig, slips, _, model = built["unsw", "ball"]
+    # jaxgear's Newton (optimistix) and scipy.optimize.root on the NumPy field: UNSW with
+    # a ball fault and tooth faults, which both leave out (CWRU's is checked within the
+    # whole run below)
+    rig, slips, _, _ = built["unsw", "ball"]
+    gear = _unsw("gear_excitation").meshes["mesh"]
+    # the cracked, spalled tooth 31 is in mesh at t = 0 (mid path of contact)
+    gear = eqx.tree_at(lambda m: m.fault_tooth, gear, jnp.asarray(31.0))
+    rig = eqx.tree_at(lambda r: r.meshes["mesh"], rig, gear)
     q, ok = static_equilibrium(rig, slips)
     assert bool(ok)
-    q_ref = reference_equilibrium(model)
+    q_ref = reference_equilibrium(reference_model(rig, slips))
     np.testing.assert_allclose(np.asarray(q), q_ref, rtol=0, atol=1e-9 * np.abs(q_ref).max())
 
 
