@@ -10,8 +10,8 @@ Then it checks the issue's targets and writes everything to ``--out``.
     python benchmarks/suite.py [--out docs/bench_perf_cpu.json] [--gpu] [--quick]
 
 ``--gpu`` adds batches 256 and 1024 to the forward benchmark. ``--quick`` runs every
-benchmark on tiny sizes (a smoke test of the suite, not a measurement). About 25
-minutes on 2 CPU cores.
+benchmark on tiny sizes (a smoke test of the suite, not a measurement; about 12 min,
+mostly compiling). The full run took 35 min on 2 CPU cores shared with other jobs.
 """
 
 from __future__ import annotations
