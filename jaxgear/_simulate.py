@@ -90,7 +90,8 @@ def make_plan(
         raise ParameterError(f"duration={duration} s gives fewer than 2 samples at fs={fs} Hz")
     dt_used = 1.0 / (fs * n_sub)
     # the filter needs FIR_HALF samples before the record: settling covers them
-    n_settle = max(int(round(settle / dt_used)), FIR_HALF * n_sub if n_sub > 1 else 1)
+    # (and one step more: the first saved value is the end of step 1)
+    n_settle = max(int(round(settle / dt_used)), FIR_HALF * n_sub + 1 if n_sub > 1 else 1)
     return Plan(n_settle, n_sub, n_out, tuple(channels), dt_used), dt_used
 
 
