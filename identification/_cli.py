@@ -87,7 +87,7 @@ def _run(a) -> None:
 
     import jaxgear as jg
     from jaxgear import ParameterError
-    from jaxgear._params import to_toml
+    from jaxgear._params import get_path, to_toml
     from jaxgear._simulate import make_plan, run
     from jaxgear.cli import _build_rig, _say
 
@@ -116,11 +116,13 @@ def _run(a) -> None:
         x, rec.fs, band=band, nperseg=nperseg, free_gain=a.free_gain, noise_std=a.noise
     )
     make_plan(a.duration, rec.fs, channels=(rig.sensor,))  # bad sizes fail before compiling
+    paths = [p.strip() for p in a.params.split(",")] if a.params else None
+    for p in paths or ():
+        get_path(rig, p)  # an unknown name fails here, before any simulation
     if not a.no_excitation and rig.operating.force_band == 0:
         rig = with_excitation(rig, band=0.45 * rec.fs)
         _say("jaxgear: calibrating the broadband excitation level (one simulation)")
         rig = calibrate_excitation(rig, target, duration=a.duration, seed=a.seed)
-    paths = [p.strip() for p in a.params.split(",")] if a.params else None
     space = param_space(rig, paths)
     _say(
         f"jaxgear: fitting {space.size} parameters of rig {rig.name!r} to {a.measured} "

@@ -85,6 +85,9 @@ def test_params_fittable_lists_only_fittable(capsys):
     assert fields == set(jg._params.FITTABLE)
 
 
+NORMAL = str(REPO.parent / "shared" / "data" / "cwru" / "normal_0_97.mat")
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
@@ -99,6 +102,10 @@ def test_params_fittable_lists_only_fittable(capsys):
         (["simulate", "--fault-width-mm", "20"], "narrower than the ball"),
         (["simulate", "--config", "/nonexistent.toml"], "cannot read"),
         (["simulate", "--out", "x.txt"], "must end in .npz"),
+        (["fit", NORMAL, "--params", "blocks.de.res_kk", "--out", "f.toml"], "did you mean"),
+        (["fit", NORMAL, "--band", "100,30000", "--out", "f.toml"], "fs/2"),
+        (["fit", NORMAL, "--nperseg", "200000", "--out", "f.toml"], "longer record"),
+        (["fit", NORMAL, "--out", "f.txt"], "must end in .toml"),
     ],
 )
 def test_user_errors_are_one_line_and_write_nothing(argv, message, tmp_path, capsys, monkeypatch):
