@@ -59,6 +59,9 @@ from ._spectra import bandpass as bandpass
 from ._spectra import line_db as line_db
 from ._spectra import squared_envelope_spectrum as squared_envelope_spectrum
 from ._spectra import welch_psd as welch_psd
+from ._xla import recommended_xla_flags as recommended_xla_flags
+from ._xla import use_recommended_xla_flags as use_recommended_xla_flags
+from ._xla import xla_flags_active as xla_flags_active
 
 try:
     __version__ = version("jaxgear")

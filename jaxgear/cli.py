@@ -153,8 +153,14 @@ def _simulate(a) -> None:
     make_plan(a.duration, a.fs, channels=(rig.sensor,), **kw)  # bad sizes fail here, early
     _say(
         f"jaxgear: simulating {a.duration:g} s of rig {rig.name!r} "
-        f"({a.fault} fault) at fs={a.fs:g} Hz; the first run compiles (about a minute)"
+        f"({a.fault} fault) at fs={a.fs:g} Hz; the first run of a shape compiles (~15 s)"
     )
+    if not jg.xla_flags_active():
+        _say(
+            "jaxgear: note: running without the XLA loop setting (JAXGEAR_XLA_FLAGS=0 or a "
+            "conflicting XLA_FLAGS): about 10x slower on the CPU; see "
+            "jaxgear.recommended_xla_flags()"
+        )
     t0 = time.perf_counter()
     sig = jg.simulate(rig, duration=a.duration, fs=a.fs, seed=a.seed, noise_std=a.noise, **kw)
     _say(f"jaxgear: done in {time.perf_counter() - t0:.1f} s (compile + run)")
@@ -263,11 +269,35 @@ def _dofs(a) -> None:
     print(f"total: {len(table)} DOFs")
 
 
+def _enable_compilation_cache(jax) -> str | None:
+    """JAX's persistent compilation cache for the CLI: a second run of the same shape
+    loads its program instead of compiling it. Directory: ``JAXGEAR_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/jaxgear/xla`` (``~/.cache/jaxgear/xla``); ``JAXGEAR_CACHE=0``
+    turns it off. Returns the directory in use, or None."""
+    if os.environ.get("JAXGEAR_CACHE", "1") == "0":
+        return None
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    path = os.environ.get("JAXGEAR_CACHE_DIR") or os.path.join(root, "jaxgear", "xla")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None  # an unwritable cache is no reason to fail: compile every time
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    from jaxgear import _xla
+
+    _xla.use_recommended_xla_flags()  # before JAX's first computation
     import jax
 
     from jaxgear import JaxgearError
+
+    _enable_compilation_cache(jax)
 
     try:
         with jax.enable_x64(True):

@@ -1,9 +1,16 @@
-"""Test configuration: float64 and strict dtype promotion (the library sets neither)."""
+"""Test configuration: jaxgear's XLA loop setting, float64 and strict dtype promotion
+(the library sets none of them on import)."""
 
 import pathlib
 
-import jax
 import pytest
+
+import jaxgear
+
+# one compiled loop on the CPU (set before JAX's first computation; jaxgear/_xla.py)
+jaxgear.use_recommended_xla_flags()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")

@@ -1,0 +1,114 @@
+"""XLA settings that make a simulation one compiled loop on the CPU.
+
+By default XLA:CPU runs the body of a ``while``/``scan`` loop as separate kernels,
+dispatched on every step (about 0.1 us each), and spreads them over the free cores:
+a fixed-step simulation is then bound by dispatch, not arithmetic. Raising one
+threshold, ``xla_cpu_small_while_loop_byte_threshold``, compiles the whole loop into
+one native function; on jaxlib >= 0.8, batched (vmapped) loops also need the YNN
+fusion off (``--xla_cpu_experimental_ynn_fusion_type=``), or their batched matrix
+products keep the loop apart. Measured on the UNSW paper case: 75 -> 6.8 us of CPU
+per step for the same program (docs/perf.md).
+
+XLA reads ``XLA_FLAGS`` once, when JAX first creates its CPU backend (the first
+array or compilation, not ``import jax``). The library never changes it on import:
+the ``jaxgear`` command, the tests, the benchmarks and the notebooks call
+`use_recommended_xla_flags` first; library users either do the same or export
+
+    XLA_FLAGS="$(python -c 'import jaxgear; print(jaxgear.recommended_xla_flags())')"
+
+On a GPU the flags are harmless (they apply to the CPU backend only).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+_THRESHOLD = "xla_cpu_small_while_loop_byte_threshold=1000000000"
+_YNN_OFF = "--xla_cpu_experimental_ynn_fusion_type="
+#: Environment variable that, set to 0, keeps `use_recommended_xla_flags` from acting.
+ENV_OPT_OUT = "JAXGEAR_XLA_FLAGS"
+
+
+def _jaxlib_version() -> tuple[int, ...]:
+    from importlib.metadata import version
+
+    try:
+        return tuple(int(p) for p in version("jaxlib").split(".")[:2])
+    except Exception:  # pragma: no cover - jaxlib always has a version
+        return (0, 0)
+
+
+def recommended_xla_flags() -> str:
+    """The ``XLA_FLAGS`` entries jaxgear recommends on the CPU (a string to export).
+
+    The YNN entry is included only on jaxlib >= 0.8: older XLA aborts on a flag it
+    does not know.
+    """
+    flags = [f"--xla_backend_extra_options={_THRESHOLD}"]
+    if _jaxlib_version() >= (0, 8):
+        flags.append(_YNN_OFF)
+    return " ".join(flags)
+
+
+def _merge(current: str) -> str:
+    """``current`` XLA_FLAGS with the recommended entries added (others kept)."""
+    parts = current.split()
+    out = []
+    have_threshold = False
+    for p in parts:
+        if p.startswith("--xla_backend_extra_options="):
+            opts = p.split("=", 1)[1]
+            if "xla_cpu_small_while_loop_byte_threshold" not in opts:
+                opts = f"{opts},{_THRESHOLD}" if opts else _THRESHOLD
+            p = f"--xla_backend_extra_options={opts}"
+            have_threshold = True
+        out.append(p)
+    if not have_threshold:
+        out.append(f"--xla_backend_extra_options={_THRESHOLD}")
+    if _YNN_OFF in recommended_xla_flags() and not any(
+        p.startswith("--xla_cpu_experimental_ynn_fusion_type") for p in parts
+    ):
+        out.append(_YNN_OFF)
+    return " ".join(out)
+
+
+def xla_flags_active() -> bool:
+    """True if the loop setting is in ``XLA_FLAGS`` (what the backend was or will be
+    created with, if it was set before JAX's first computation)."""
+    return "xla_cpu_small_while_loop_byte_threshold" in os.environ.get("XLA_FLAGS", "")
+
+
+def _backend_started() -> bool:
+    try:
+        from jax._src import xla_bridge
+
+        return bool(xla_bridge._backends)
+    except Exception:  # pragma: no cover - private JAX layout changed
+        return False
+
+
+def use_recommended_xla_flags() -> bool:
+    """Add `recommended_xla_flags` to ``XLA_FLAGS`` if JAX has not started its backend.
+
+    Call it before JAX's first computation (``import jax`` is fine). Does nothing if
+    ``JAXGEAR_XLA_FLAGS=0``. Returns whether the setting is in force; warns if the
+    backend had already started without it (the flags then take effect only in a
+    new process).
+    """
+    if os.environ.get(ENV_OPT_OUT, "1") == "0":
+        return xla_flags_active()
+    if xla_flags_active():
+        return True
+    if _backend_started():
+        warnings.warn(
+            "JAX's backend is already running without jaxgear's loop setting; simulations "
+            "run about 10x slower on the CPU. Call jaxgear.use_recommended_xla_flags() "
+            "before the first JAX computation, or export XLA_FLAGS (see "
+            "jaxgear.recommended_xla_flags()).",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return False
+    os.environ["XLA_FLAGS"] = _merge(os.environ.get("XLA_FLAGS", ""))
+    return True
