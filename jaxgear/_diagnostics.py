@@ -13,17 +13,25 @@ kurtogram's best; if its SES shows no fault, the next `TOP_BANDS` - 1 most impul
 bands are tried in order (impulsiveness can come from sources other than the bearing),
 and the first that shows one is kept. Averaging harmonics keeps a single coincident
 line (e.g. a BPFI sideband landing on 2xBSF) from deciding.
+
+A record the analysis cannot resolve is a `ParameterError` naming why (`check_record`):
+a rate or speed that is not a positive finite number, fault lines too close to the
+Nyquist frequency for an envelope band to hold them, a record shorter than
+`MIN_DURATION` or `MIN_SAMPLES`, or a flat signal. Every number of a `Diagnosis` is
+finite.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
+from ._errors import ParameterError
 from ._geometry import BearingGeometry
 from ._kinematics import fault_frequencies
-from ._kurtogram import kurtogram
+from ._kurtogram import envelope_kurtosis, kurtogram
 from ._spectra import line_db, squared_envelope_spectrum
 
 HARMONICS = 3
@@ -31,6 +39,52 @@ VERDICT_DB = 10.0
 TOP_BANDS = 3
 LINE_TOL = 0.006  # relative search half-width of a line: recordings drift (MFPT: -0.46 %)
 FAMILIES = {"outer": "bpfo", "inner": "bpfi", "ball": "2xbsf"}
+MIN_DURATION = 0.5  # s: SES bins of 2 Hz or finer, so each line's +-10 Hz has >= 7 bins
+MIN_SAMPLES = 2048  # the kurtogram's narrowest bands (fs/128) hold >= 16 samples
+MIN_BAND_HZ = 600.0  # narrowest envelope band the kurtogram may choose
+
+
+def _number(v, what: str) -> float:
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{what} must be a number, got {v!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ParameterError(f"{what} must be a positive finite number, got {v!r}")
+    return v
+
+
+def check_record(x, fs: float, geometry: BearingGeometry, shaft_hz: float) -> None:
+    """Raise `ParameterError` if the record cannot be diagnosed: ``fs`` or
+    ``shaft_hz`` not positive and finite, fault lines too high for the rate (an
+    envelope band of max(600 Hz, 3x the highest line) must fit below fs/2), a record
+    shorter than max(`MIN_SAMPLES`, `MIN_DURATION` fs), a flat or non-finite signal."""
+    fs = _number(fs, "fs (the sample rate)")
+    shaft_hz = _number(shaft_hz, "shaft speed")
+    x = np.asarray(x, dtype=float)
+    ff = fault_frequencies(geometry, shaft_hz).as_dict()
+    top = max(("bpfo", "bpfi", "2xbsf"), key=lambda k: float(ff[k]))
+    need = max(MIN_BAND_HZ, 3 * float(ff[top]))
+    if need > fs / 2:
+        raise ParameterError(
+            f"fs = {fs:g} Hz is too low for shaft speed {shaft_hz:g} Hz: the envelope band "
+            f"must be at least {need:g} Hz wide (max(600 Hz, 3x {top.upper()} = "
+            f"{float(ff[top]):.4g} Hz)), more than fs/2 = {fs / 2:g} Hz; check the sample "
+            "rate and the shaft speed"
+        )
+    n_min = max(MIN_SAMPLES, math.ceil(MIN_DURATION * fs))
+    if x.ndim != 1 or x.size < n_min:
+        raise ParameterError(
+            f"record too short to diagnose: {x.size} samples ({x.size / fs:.3g} s at "
+            f"{fs:g} Hz); at least {n_min} samples (max({MIN_DURATION:g} s, {MIN_SAMPLES} "
+            "samples)) are needed"
+        )
+    if not np.all(np.isfinite(x)):
+        raise ParameterError("the signal has non-finite values")
+    if not np.ptp(x) > 0:
+        raise ParameterError(
+            f"the signal is flat (every sample is {x[0]:g}): no vibration to diagnose"
+        )
 
 
 def prewhiten(x) -> np.ndarray:
@@ -137,6 +191,8 @@ def diagnose(
         whiten: apply cepstrum pre-whitening first.
     """
     x = np.asarray(x, dtype=float)
+    check_record(x, fs, geometry, shaft_hz)
+    fs, shaft_hz = float(fs), float(shaft_hz)
     speed = estimate_shaft_speed(x, fs, shaft_hz) if estimate_speed else float(shaft_hz)
     y = prewhiten(x) if whiten else x
     ff = fault_frequencies(geometry, speed).as_dict()
@@ -147,7 +203,13 @@ def diagnose(
         min_bandwidth=max(600.0, 3 * max(ff["bpfi"], ff["2xbsf"], ff["bpfo"])),
     )
     if band is not None:
-        candidates = [(tuple(band), float("nan"))]
+        lo, hi = (float(b) for b in band)
+        if not (0 <= lo < hi <= fs / 2):
+            raise ParameterError(f"band must satisfy 0 <= low < high <= fs/2, got {band!r}")
+        spec = np.fft.fft(y - y.mean())
+        k = np.arange(int(np.ceil(lo * y.size / fs)), int(np.floor(hi * y.size / fs)) + 1)
+        kurt = envelope_kurtosis(spec[k])
+        candidates = [((lo, hi), kurt if np.isfinite(kurt) else 0.0)]
     else:  # the kurtogram's best bands, best first
         candidates = kg.top(TOP_BANDS)
     results = []
@@ -157,6 +219,10 @@ def diagnose(
         if results[-1][4] != "none":
             break  # the first (most impulsive) band that shows a fault decides
     b, k, lines, scores, verdict, margin = results[-1] if results[-1][4] != "none" else results[0]
+    numbers = [speed, k, margin, *b, *scores.values()]
+    numbers += [v for d in lines.values() for v in d.values()]
+    if not all(math.isfinite(v) for v in numbers):  # cannot happen after check_record
+        raise ParameterError("the diagnosis has non-finite values: the record is degenerate")
     return Diagnosis(
         float(fs), speed, (float(b[0]), float(b[1])), float(k), lines, scores, verdict, margin
     )

@@ -15,6 +15,8 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
+from ._errors import ParameterError
+
 
 def _stft_power(x, nperseg: int, overlap: float):
     """|STFT|^2 with a Hann window: (segment start indices, power (segments, bins))."""
@@ -76,6 +78,17 @@ class Kurtogram:
         return self.band[1] - self.band[0]
 
 
+def envelope_kurtosis(band_spectrum) -> float:
+    """Kurtosis <|c|^4> / <|c|^2>^2 - 2 of the complex envelope c whose DFT bins are
+    ``band_spectrum``; NaN for a band with fewer than 2 bins or no energy."""
+    band_spectrum = np.asarray(band_spectrum)
+    if band_spectrum.size < 2:
+        return float("nan")
+    p = np.abs(np.fft.ifft(band_spectrum)) ** 2  # complex envelope at baseband
+    m = np.mean(p)
+    return float(np.mean(p**2) / m**2 - 2.0) if m > 0 else float("nan")
+
+
 def kurtogram(x, fs: float, max_level: int = 6, min_bandwidth: float = 0.0) -> Kurtogram:
     """Fast kurtogram of ``x``; the best band maximises the envelope kurtosis.
 
@@ -106,14 +119,17 @@ def kurtogram(x, fs: float, max_level: int = 6, min_bandwidth: float = 0.0) -> K
         for i in range(count):
             lo, hi = i * bw, (i + 1) * bw
             k0, k1 = int(np.ceil(lo / df)), int(np.floor(hi / df))
-            c = np.fft.ifft(spec[k0 : k1 + 1])  # complex envelope at baseband
-            p = np.abs(c) ** 2
-            row[i] = np.mean(p**2) / np.mean(p) ** 2 - 2.0
-            if bw >= min_bandwidth:
+            row[i] = envelope_kurtosis(spec[k0 : k1 + 1])
+            if bw >= min_bandwidth and np.isfinite(row[i]):
                 eligible.append((float(row[i]), (lo, hi)))
                 if row[i] > best[0]:
                     best = (row[i], level, (lo, hi))
         values.append(row)
+    if not eligible:
+        raise ParameterError(
+            f"kurtogram: no band of at least {min_bandwidth:g} Hz with signal in it below "
+            f"fs/2 = {fs / 2:g} Hz ({n} samples)"
+        )
     eligible.sort(key=lambda e: -e[0])
     return Kurtogram(
         tuple(levels), tuple(values), best[2], best[1], float(best[0]), fs, tuple(eligible)

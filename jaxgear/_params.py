@@ -158,6 +158,8 @@ def _coerce(path: str, old, value):
     if isinstance(old, jax.Array):
         try:
             new = np.asarray(value, dtype=old.dtype)
+            if new.ndim > old.ndim:  # a scalar parameter given a list, or a list of lists
+                raise ValueError
             return np.broadcast_to(new, old.shape).copy() if old.ndim else new
         except (TypeError, ValueError):
             raise ParameterError(

@@ -16,6 +16,23 @@ LINE_STYLES = {
 }
 
 
+def figure_formats() -> set[str]:
+    """File extensions matplotlib can write (png, pdf, svg, ...), lower case."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return {k.lower() for k in FigureCanvasBase.get_supported_filetypes()}
+
+
+def _save(fig, path: str, fmt: str | None) -> None:
+    """Save ``fig`` to ``path`` in ``fmt`` (default: ``path``'s extension), and close it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.savefig(path, dpi=110, format=fmt)
+    finally:
+        plt.close(fig)
+
+
 def _ses_panel(ax, x, fs, band, freqs: FaultFrequencies, sidebands: bool = False):
     """SES of ``band`` with fundamentals (solid), harmonics (dotted) and, optionally,
     the BPFI +- shaft and 2xBSF +- FTF sidebands (dashed)."""
@@ -43,13 +60,21 @@ def _ses_panel(ax, x, fs, band, freqs: FaultFrequencies, sidebands: bool = False
     ax.legend(loc="upper right", ncol=5, fontsize=8)
 
 
-def plot_signal(accel, fs: float, freqs: FaultFrequencies, band, path: str, title: str = ""):
+def plot_signal(
+    accel,
+    fs: float,
+    freqs: FaultFrequencies,
+    band,
+    path: str,
+    title: str = "",
+    fmt: str | None = None,
+):
     """Save a 3-panel figure: time signal, PSD (dB), SES of ``band`` with fault lines.
 
     Args:
         accel: acceleration [m/s^2]. fs: sample rate [Hz].
         freqs: fault frequencies to mark. band: (low, high) [Hz] for the envelope.
-        path: output image path (the format follows the extension).
+        path: output image path (the format follows the extension, or ``fmt``).
     """
     import matplotlib.pyplot as plt
 
@@ -69,12 +94,18 @@ def plot_signal(accel, fs: float, freqs: FaultFrequencies, band, path: str, titl
     d = freqs.as_dict()
     _ses_panel(ax[2], x, fs, band, freqs)
     ax[2].set(title=f"SES of {band[0]:.0f}-{band[1]:.0f} Hz, shaft {d['shaft']:.2f} Hz")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, fmt)
 
 
 def plot_diagnosis(
-    x, fs: float, diagnosis, kurtogram, freqs: FaultFrequencies, path: str, title: str = ""
+    x,
+    fs: float,
+    diagnosis,
+    kurtogram,
+    freqs: FaultFrequencies,
+    path: str,
+    title: str = "",
+    fmt: str | None = None,
 ):
     """Save a 3-panel figure: kurtogram map with the chosen band, PSD, and the SES of
     the chosen band with fault lines (solid), harmonics and sidebands (dotted)."""
@@ -108,8 +139,7 @@ def plot_diagnosis(
     ax[1].legend(loc="upper right")
     _ses_panel(ax[2], x, fs, diagnosis.band_hz, freqs, sidebands=True)
     ax[2].set(title=f"verdict: {diagnosis.verdict} (margin {diagnosis.margin_db:.1f} dB)")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, fmt)
 
 
 def plot_psd_comparison(a, b, fs: float, path: str, labels=("a", "b"), nperseg: int = 2048):

@@ -87,16 +87,23 @@ def line_db(
     The peak is the largest bin within ``tol_bins`` of ``f0``; the median is taken
     over ``f0 +- median_hz`` (default: +-max(10 Hz, 0.5 f0)), excluding those bins.
 
+    Always finite: a line with no bins around it to compare with (a record too short
+    for its frequency) is at 0 dB, and zero levels are floored at the smallest normal
+    float.
+
     Returns:
         (dB above local median, frequency of the peak [Hz]).
     """
     s = np.asarray(spectrum)
     df = freqs[1] - freqs[0]
-    k0 = int(round(f0 / df))
+    k0 = min(max(int(round(f0 / df)), 1), len(s) - 1)
     lo, hi = max(k0 - tol_bins, 1), min(k0 + tol_bins, len(s) - 1)
     k = lo + int(np.argmax(s[lo : hi + 1]))
     half = max(10.0, 0.5 * f0) if median_hz is None else median_hz
     win = (np.abs(freqs - f0) <= half) & (np.abs(np.arange(len(s)) - k0) > tol_bins)
     win[0] = False
-    med = np.median(s[win])
-    return float(20.0 * np.log10(s[k] / med)), float(freqs[k])
+    if not win.any():
+        return 0.0, float(freqs[k])
+    tiny = np.finfo(float).tiny
+    med = max(float(np.median(s[win])), tiny)
+    return float(20.0 * np.log10(max(float(s[k]), tiny) / med)), float(freqs[k])

@@ -10,18 +10,35 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import time
 
 EPILOG = "Units are SI unless an option says otherwise. Exit status 2: bad input."
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with jaxgear's error format (one line on stderr, status 2) and negative
+    numbers in any float syntax taken as values (``--dt -1e-6``), not as options."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE
+        )
+
+    def error(self, message):
+        self.exit(2, f"jaxgear: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="jaxgear", description=__doc__.splitlines()[0], epilog=EPILOG)
+    p = _Parser(prog="jaxgear", description=__doc__.splitlines()[0], epilog=EPILOG)
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("simulate", help="simulate a rig and write the sensor signal")
-    s.add_argument("--rig", default="unsw", help="built-in rig: unsw (default), cwru or mfpt")
+    s.add_argument(
+        "--rig", default=None, help="built-in rig: unsw (default), cwru or mfpt; or --config's"
+    )
     s.add_argument("--config", help="TOML parameter file (as printed by 'jaxgear params')")
     s.add_argument(
         "--set",
@@ -104,18 +121,28 @@ def _build_rig(a):
     import equinox as eqx
 
     import jaxgear as jg
+    from jaxgear._loaders import check_number
     from jaxgear._params import load_config, parse_assignment, set_path
     from jaxgear._rig import sensor_block
 
+    check_number(a.shaft_hz, "--shaft-hz")
+    check_number(a.fault_width_mm, "--fault-width-mm")
+    check_number(a.seed, "--seed", low=0, strict=False, integer=True, high=2**63 - 2)
     if a.config:
         try:
             with open(a.config, encoding="utf-8") as fh:
                 text = fh.read()
-        except OSError as e:
-            raise jg.ParameterError(f"cannot read --config {a.config}: {e.strerror}") from None
-        rig = load_config(text, jg.rig(a.rig) if a.rig else None)
+        except (OSError, UnicodeDecodeError) as e:
+            why = getattr(e, "strerror", None) or "not UTF-8 text"
+            raise jg.ParameterError(f"cannot read --config {a.config}: {why}") from None
+        rig = load_config(text, jg.rig(a.rig or "unsw"))
+        if a.rig and rig.name != a.rig:
+            raise jg.ParameterError(
+                f"--config {a.config} is for rig {rig.name!r}, but --rig is {a.rig!r}: "
+                "drop --rig (the file's rig is used) or use a config of that rig"
+            )
     else:
-        rig = jg.rig(a.rig)
+        rig = jg.rig(a.rig or "unsw")
     block = sensor_block(rig)
     if a.bearing:
         rig = eqx.tree_at(lambda r: r.blocks[block].geometry, rig, jg.bearing(a.bearing))
@@ -141,16 +168,33 @@ def _simulate(a) -> None:
     import numpy as np
 
     import jaxgear as jg
+    from jaxgear._loaders import AtomicOutputs, check_number, check_output
     from jaxgear._params import to_dict
     from jaxgear._plot import plot_signal
     from jaxgear._rig import resonance_hz
     from jaxgear._simulate import make_plan
 
-    if not a.out.endswith(".npz"):
-        raise jg.ParameterError(f"--out must end in .npz, got {a.out!r}")
+    # every input and output is checked before any work
+    check_number(a.duration, "--duration")
+    check_number(a.fs, "--fs")
+    check_number(a.dt, "--dt")
+    check_number(a.noise, "--noise", strict=False)
+    n_out = a.duration * a.fs
+    if n_out > MAX_SAMPLES:
+        raise jg.ParameterError(
+            f"--duration {a.duration:g} s at --fs {a.fs:g} Hz is {n_out:.3g} samples "
+            f"({8 * n_out / 2**30:.3g} GiB); one run is limited to {MAX_SAMPLES:.0e} samples "
+            f"({8 * MAX_SAMPLES / 2**30:.2g} GiB): shorten --duration, lower --fs, or build "
+            "a dataset (jaxgear dataset) of shorter records"
+        )
+    check_output(a.out, "--out", suffixes=(".npz",))
+    plot = a.out[: -len(".npz")] + ".png" if a.plot is None else a.plot
+    if plot.lower() != "none":
+        check_output(plot, "--plot", figure=True)
     rig, block = _build_rig(a)
     kw = {} if a.dt is None else {"dt": a.dt}
-    make_plan(a.duration, a.fs, channels=(rig.sensor,), **kw)  # bad sizes fail here, early
+    _, dt_used = make_plan(a.duration, a.fs, channels=(rig.sensor,), **kw)  # bad sizes fail here
+    _check_rates(rig, a.fs, dt_used)
     _say(
         f"jaxgear: simulating {a.duration:g} s of rig {rig.name!r} "
         f"({a.fault} fault) at fs={a.fs:g} Hz; the first run of a shape compiles (~15 s)"
@@ -174,23 +218,54 @@ def _simulate(a) -> None:
         "fault_frequencies_hz": freqs.as_dict(),
         "params": to_dict(rig),
     }
-    tmp = a.out[: -len(".npz")] + ".partial.npz"
-    np.savez(tmp, accel=sig.accel, fs=np.float64(sig.fs), meta=json.dumps(meta))
-    os.replace(tmp, a.out)  # never leave a half-written file under the final name
+    # under temporary names, renamed when both are written: a failure leaves neither
+    with AtomicOutputs() as outputs:
+        with open(outputs.temp(a.out), "wb") as fh:
+            np.savez(fh, accel=sig.accel, fs=np.float64(sig.fs), meta=json.dumps(meta))
+        if plot.lower() != "none":
+            fr = float(resonance_hz(rig.blocks[block]))
+            band = (max(0.6 * fr, 1.0), min(1.4 * fr, 0.45 * a.fs))
+            plot_signal(
+                sig.accel,
+                sig.fs,
+                freqs,
+                band,
+                outputs.temp(plot),
+                title=f"{rig.name}: {a.fault} fault, shaft {speed:.2f} Hz",
+                fmt=os.path.splitext(plot)[1].lower().lstrip("."),
+            )
     _say(f"jaxgear: wrote {a.out} ({sig.accel.size} samples)")
-    plot = a.out[: -len(".npz")] + ".png" if a.plot is None else a.plot
     if plot.lower() != "none":
-        fr = float(resonance_hz(rig.blocks[block]))
-        band = (max(0.6 * fr, 1.0), min(1.4 * fr, 0.45 * a.fs))
-        plot_signal(
-            sig.accel,
-            sig.fs,
-            freqs,
-            band,
-            plot,
-            title=f"{rig.name}: {a.fault} fault, shaft {speed:.2f} Hz",
-        )
         _say(f"jaxgear: wrote {plot}")
+
+
+MAX_SAMPLES = 10**8  # output samples of one simulate run (0.75 GiB of float64)
+RATE_FRACTION_FS = 0.15  # fault and mesh lines below 0.15 fs: 3 harmonics under 0.45 fs
+STEPS_PER_PERIOD = 50  # integration steps per period of the fastest fault or mesh line
+
+
+def _check_rates(rig, fs: float, dt: float) -> None:
+    """The fastest characteristic line (BPFO, BPFI, 2xBSF of every bearing; the mesh
+    frequency) must lie well below the output Nyquist and the integration rate."""
+    import jaxgear as jg
+    from jaxgear._loaders import check_number
+
+    shaft = check_number(float(rig.operating.shaft_hz), "shaft speed operating.shaft_hz")
+    lines = []
+    for name, b in rig.blocks.items():
+        ff = jg.fault_frequencies(b.geometry, shaft * float(b.speed_ratio)).as_dict()
+        lines += [(float(ff[k]), f"{k.upper()} of bearing {name}") for k in ("bpfo", "bpfi")]
+        lines.append((float(ff["2xbsf"]), f"2xBSF of bearing {name}"))
+    lines += [(m.z1 * shaft, f"mesh frequency of {name}") for name, m in rig.meshes.items()]
+    f, what = max(lines)
+    limit = min(RATE_FRACTION_FS * fs, 1.0 / (STEPS_PER_PERIOD * dt))
+    if f > limit:
+        raise jg.ParameterError(
+            f"shaft speed operating.shaft_hz = {shaft:g} Hz puts the {what} at {f:.4g} Hz; "
+            f"it must stay below {RATE_FRACTION_FS:g} fs = {RATE_FRACTION_FS * fs:.4g} Hz "
+            f"(harmonics under the output Nyquist) and 1/({STEPS_PER_PERIOD} dt) = "
+            f"{1 / (STEPS_PER_PERIOD * dt):.4g} Hz: lower --shaft-hz or raise --fs"
+        )
 
 
 def _params(a) -> None:
@@ -203,11 +278,24 @@ def _params(a) -> None:
 
 def _diagnose(a) -> None:
     import jaxgear as jg
-    from jaxgear._diagnostics import diagnose
+    from jaxgear._diagnostics import check_record, diagnose
     from jaxgear._kurtogram import kurtogram
-    from jaxgear._loaders import load
+    from jaxgear._loaders import AtomicOutputs, check_number, check_output, load
 
+    check_number(a.fs, "--fs")
+    check_number(a.shaft_hz, "--shaft-hz")
+    if a.json:
+        check_output(a.json, "--json")
+    if a.plot:
+        check_output(a.plot, "--plot", figure=True)
     rec = load(a.file, channel=a.channel, fs=a.fs)
+    if a.fs is not None and rec.meta.get("expected_fs") and a.fs != rec.meta["expected_fs"]:
+        _say(
+            f"jaxgear: warning: --fs {a.fs:g}, but {rec.meta['fs_source']} is sampled at "
+            f"{rec.meta['expected_fs']:g} Hz"
+        )
+    if rec.meta.get("fs_assumed"):
+        _say(f"jaxgear: note: {a.file} states no sample rate; assuming {rec.fs:g} Hz (--fs)")
     if a.geometry:
         try:
             n, db, dp, alpha = (float(v) for v in a.geometry.split(","))
@@ -228,9 +316,12 @@ def _diagnose(a) -> None:
             raise jg.ParameterError("no bearing known for this file: give --bearing or --geometry")
         if name != "from-file":
             geometry = jg.bearing(name)
-    shaft = a.shaft_hz or rec.shaft_hz
-    if shaft is None or not shaft > 0:
+    shaft = a.shaft_hz if a.shaft_hz is not None else rec.shaft_hz
+    if shaft is None:
         raise jg.ParameterError("no shaft speed in the file: give --shaft-hz")
+    if a.shaft_hz is None and not (isinstance(shaft, (int, float)) and shaft > 0):
+        raise jg.ParameterError(f"the file's shaft speed {shaft!r} is unusable: give --shaft-hz")
+    check_record(rec.signal, rec.fs, geometry, shaft)  # before any work
     d = diagnose(
         rec.signal, rec.fs, geometry, shaft, estimate_speed=not a.no_speed_estimate, whiten=a.whiten
     )
@@ -240,22 +331,26 @@ def _diagnose(a) -> None:
         f"{d.band_hz[0]:.0f}-{d.band_hz[1]:.0f} Hz, shaft {d.shaft_hz:.3f} Hz; scores "
         + ", ".join(f"{k} {v:.1f} dB" for k, v in d.scores.items())
     )
-    if a.json:
-        with open(a.json, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=1)
-    if a.plot:
-        from jaxgear._plot import plot_diagnosis
+    # under temporary names, renamed when all are written: a failure leaves none
+    with AtomicOutputs() as outputs:
+        if a.json:
+            text = json.dumps(out, indent=1, allow_nan=False)  # valid JSON: no NaN tokens
+            with open(outputs.temp(a.json), "w", encoding="utf-8") as fh:
+                fh.write(text)
+        if a.plot:
+            from jaxgear._plot import plot_diagnosis
 
-        kg = kurtogram(rec.signal, rec.fs)
-        plot_diagnosis(
-            rec.signal,
-            rec.fs,
-            d,
-            kg,
-            jg.fault_frequencies(geometry, d.shaft_hz),
-            a.plot,
-            title=f"{a.file}",
-        )
+            kg = kurtogram(rec.signal, rec.fs)
+            plot_diagnosis(
+                rec.signal,
+                rec.fs,
+                d,
+                kg,
+                jg.fault_frequencies(geometry, d.shaft_hz),
+                outputs.temp(a.plot),
+                title=f"{a.file}",
+                fmt=os.path.splitext(a.plot)[1].lower().lstrip("."),
+            )
 
 
 def _dofs(a) -> None:
