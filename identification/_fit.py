@@ -1,18 +1,33 @@
 """Fitting a rig's damping and stiffness to a measured spectrum.
 
-`fit` simulates the rig with several slip seeds per step, compares the spectra with
-the measured ones (`identification._losses`) and moves the trained parameters in
-log coordinates (`identification._space`), by
+`fit` simulates the rig with several slip seeds, compares the spectra with the
+measured ones (`identification._losses`) and moves the trained parameters in log
+coordinates (`identification._space`). With fixed slip seeds (common random
+numbers) the objective is a deterministic least-squares problem, and the methods are
 
-- ``method="adam"`` (default): optax Adam (or any optax optimiser) on
-  ``jax.value_and_grad`` of the loss, reverse mode through the solver
-  (diffrax ``RecursiveCheckpointAdjoint``), fresh slip seeds every step;
-- ``method="lm"``: Levenberg-Marquardt on the residual vector, with the Jacobian
-  by forward mode (diffrax ``ForwardMode``) and fixed seeds; a handful of
-  iterations usually suffice for a few parameters.
+- ``method="lm"`` (default): Levenberg-Marquardt on the residual vector, Jacobian
+  by forward mode (diffrax ``ForwardMode``), trial steps judged by the loss alone;
+- ``method="optx-lm"`` / ``"optx-gn"``: optimistix's ``LevenbergMarquardt`` /
+  ``GaussNewton`` on the same residuals (Jacobian by forward mode), for comparison;
+- ``method="lbfgs"``: optax L-BFGS with its zoom line search on
+  ``jax.value_and_grad`` of the loss (reverse mode through the solver);
+- ``method="adam"``: optax Adam (or any optax optimiser), reverse mode, fresh slip
+  seeds every step unless ``resample=False``.
 
-At the optimum, the Laplace (Gauss-Newton) covariance of the parameters and an
-identifiability report come from the Jacobian of the residuals.
+**Stopping** (`CONVERGENCE`): a fit has converged when, at the current point,
+the scaled gradient ``max_i |dF/dtheta_i| / F`` (F the objective, theta the log
+parameters; components pushing against a bound of the box left out) is below
+``gtol``, or when a step changes F by less than ``ftol`` relative *and* moves no
+parameter by more than ``xtol`` (log units). For lm that step is the undamped
+Gauss-Newton step from the point (its predicted change), for lbfgs and adam the
+last step taken (its actual change), for optx-* optimistix's own Cauchy test with
+``rtol=ftol, atol=xtol``. Otherwise it stops at ``steps`` with ``converged=False``
+and the reason.
+
+At a converged point, the Laplace (Gauss-Newton) covariance of the parameters and
+an identifiability report come from the Jacobian of the residuals; at any other
+point every status is 'not converged'. ``restarts`` refits from further perturbed
+starts and keeps 'identified' only where they all agree within the reported std.
 """
 
 from __future__ import annotations
@@ -31,6 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+import optimistix as optx
 
 from jaxgear._errors import ParameterError, SimulationError
 from jaxgear._params import set_path
@@ -47,6 +63,17 @@ UNCONSTRAINED_STD = 0.5
 #: Equivalent noise bandwidth of the Hann window [bins]: neighbouring Welch bins are
 #: correlated, so the residuals carry about 1/ENBW independent values per bin.
 HANN_ENBW = 1.5
+#: Fit methods; the first is the default (measured fastest to a converged answer,
+#: see the README and docs/fit_methods_cwru.json).
+METHODS = ("lm", "optx-lm", "optx-gn", "lbfgs", "adam")
+DEFAULT_METHOD = METHODS[0]
+#: Default stopping tolerances (module docstring): relative objective change of a
+#: step, largest step [log units], scaled gradient.
+CONVERGENCE = {"ftol": 1e-4, "xtol": 1e-3, "gtol": 1e-3}
+#: Restarts must agree with the fit within this many reported std for 'identified'.
+AGREE_STD = 1.0
+#: Restarts start from the fit's start times a log-uniform factor in this range.
+RESTART_FACTORS = (0.7, 1.4)
 
 
 @dataclasses.dataclass
@@ -59,13 +86,21 @@ class FitResult:
         initial, fitted: values [SI] at the start and at the end.
         std: Laplace standard deviations [SI] (inf where the data do not constrain).
         rel_std: the same relative to the fitted value (std of log value).
-        status: per parameter 'identified', 'weak' or 'unconstrained'.
+        status: per parameter 'identified', 'weak', 'unconstrained' (converged fits
+            only), 'not converged' or 'not computed' (``covariance=False``).
+        status_reason: per parameter, why it got its status (downgrades explained).
         eigenvalues, eigenvectors: of the Fisher matrix J^T J / s^2 in log
             coordinates (columns are eigenvectors, ascending eigenvalues).
         history: objective per step (spectral loss + prior) [dB^2] (NaN: rejected).
         initial_loss, final_loss: spectral loss (no prior) at the start and at the
             fitted values, with the fixed seeds [dB^2].
-        steps: steps taken; wall_s: wall time [s]; method; message.
+        steps: iterations taken; evaluations: simulations of the seed batch (loss,
+            gradient or Jacobian evaluations, line-search trials included);
+            wall_s: wall time [s]; method; message.
+        converged: the stopping criterion (module docstring) was met; reason: which
+            one, or why not; criteria: the last values of the three tests.
+        restarts: one dict per restart (start, fitted, final_loss, converged, ...);
+            spread: per parameter, largest |log(restart / fitted)| over them.
     """
 
     rig: Rig
@@ -85,6 +120,13 @@ class FitResult:
     method: str
     message: str
     units: list[str]
+    converged: bool = False
+    reason: str = ""
+    criteria: dict = dataclasses.field(default_factory=dict)
+    evaluations: int = 0
+    status_reason: list[str] = dataclasses.field(default_factory=list)
+    restarts: list[dict] = dataclasses.field(default_factory=list)
+    spread: np.ndarray | None = None
 
     def report(self) -> dict:
         """JSON-serialisable summary (what ``jaxgear fit --report`` writes)."""
@@ -93,27 +135,50 @@ class FitResult:
             v = float(v)
             return v if math.isfinite(v) else None
 
+        reasons = self.status_reason or [""] * len(self.paths)
+        params = {}
+        for i, p in enumerate(self.paths):
+            params[p] = {
+                "initial": num(self.initial[i]),
+                "fitted": num(self.fitted[i]),
+                "std": num(self.std[i]),
+                "rel_std": num(self.rel_std[i]),
+                "unit": self.units[i],
+                "kind": kind_of(p),
+                "status": self.status[i],
+                "status_reason": reasons[i],
+            }
+            if self.restarts:
+                params[p]["restart_fitted"] = [num(r["fitted"][i]) for r in self.restarts]
+                params[p]["spread"] = num(self.spread[i])
         return {
             "method": self.method,
+            "converged": bool(self.converged),
+            "reason": self.reason,
+            "criteria": {
+                k: num(v) if isinstance(v, float) else v for k, v in self.criteria.items()
+            },
             "initial_loss": num(self.initial_loss),
             "final_loss": num(self.final_loss),
             "initial_rms_db": num(math.sqrt(self.initial_loss)),
-            "final_rms_db": num(math.sqrt(self.final_loss)),
+            "final_rms_db": num(math.sqrt(max(self.final_loss, 0.0))),
             "steps": self.steps,
+            "evaluations": self.evaluations,
             "wall_s": self.wall_s,
             "message": self.message,
-            "params": {
-                p: {
-                    "initial": num(self.initial[i]),
-                    "fitted": num(self.fitted[i]),
-                    "std": num(self.std[i]),
-                    "rel_std": num(self.rel_std[i]),
-                    "unit": self.units[i],
-                    "kind": kind_of(p),
-                    "status": self.status[i],
+            "params": params,
+            "restarts": [
+                {
+                    "start": [num(v) for v in r["start"]],
+                    "fitted": [num(v) for v in r["fitted"]],
+                    "final_loss": num(r["final_loss"]),
+                    "objective": num(r["objective"]),
+                    "converged": bool(r["converged"]),
+                    "reason": r["reason"],
+                    "steps": r["steps"],
                 }
-                for i, p in enumerate(self.paths)
-            },
+                for r in self.restarts
+            ],
             "identifiability": {
                 "fisher_eigenvalues": [num(v) for v in self.eigenvalues],
                 "eigenvectors": {
@@ -121,6 +186,7 @@ class FitResult:
                 },
                 "identified_below_rel_std": IDENTIFIED_STD,
                 "unconstrained_above_rel_std": UNCONSTRAINED_STD,
+                "restarts_agree_within_std": AGREE_STD,
             },
             "history": [num(v) for v in self.history],
         }
@@ -178,6 +244,45 @@ def _residuals_and_jacobian(problem: _Problem, theta, keys):
     return r, jac, ok
 
 
+#: One L-BFGS transformation for every fit (static in the jitted step: one compile).
+_LBFGS = optax.lbfgs()
+
+
+def _clipped_objective(problem: _Problem, keys):
+    """theta -> objective at the clipped theta (NaN where a simulation fails)."""
+
+    def f(th):
+        value, ok = problem.loss(problem.space.clip(th), keys)
+        return jnp.where(ok, value, jnp.nan)
+
+    return f
+
+
+@eqx.filter_jit
+def _lbfgs_step(problem: _Problem, theta, state, keys):
+    f = _clipped_objective(problem, keys)
+    value, grad = optax.value_and_grad_from_state(f)(theta, state=state)
+    updates, state = _LBFGS.update(grad, state, theta, value=value, grad=grad, value_fn=f)
+    n_ls = optax.tree_utils.tree_get(state, "num_linesearch_steps")
+    return theta + updates, state, value, grad, n_ls
+
+
+#: Residual returned by a failed simulation inside optimistix (it rejects the step).
+_FAILED_RESIDUAL = 1e3
+
+
+@eqx.filter_jit
+def _optx_solve(problem: _Problem, theta, keys, solver, max_steps: int):
+    def fn(th, args):
+        r, ok = problem.residuals(problem.space.clip(th), keys, diffrax.ForwardMode())
+        return jnp.where(ok & jnp.all(jnp.isfinite(r)), r, _FAILED_RESIDUAL)
+
+    sol = optx.least_squares(
+        fn, solver, theta, options={"jac": "fwd"}, max_steps=max_steps, throw=False
+    )
+    return sol.value, sol.stats["num_steps"], sol.result == optx.RESULTS.successful
+
+
 def _keys(seed: int, step: int, n: int):
     return jax.random.split(jax.random.fold_in(jax.random.key(seed), step), n)
 
@@ -230,14 +335,57 @@ def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float):
     return std, lam, vec
 
 
+def _scaled_gradient(grad, value, theta, space: ParamSpace) -> float:
+    """max_i |g_i| / F, leaving out components that push against a bound."""
+    g, th = np.asarray(grad, dtype=float), np.asarray(theta, dtype=float)
+    lo, hi = np.log(space.lower / space.reference), np.log(space.upper / space.reference)
+    blocked = ((th <= lo + 1e-12) & (g > 0)) | ((th >= hi - 1e-12) & (g < 0))
+    g = np.where(blocked, 0.0, g)
+    return float(np.max(np.abs(g))) / max(abs(float(value)), 1e-300)
+
+
+class _Criteria:
+    """The stopping tests (module docstring); keeps the last values for the report."""
+
+    def __init__(self, ftol, xtol, gtol):
+        self.ftol, self.xtol, self.gtol = ftol, xtol, gtol
+        self.values = {"rel_change": math.nan, "step_norm": math.nan, "scaled_grad": math.nan}
+
+    def gradient(self, g: float) -> str | None:
+        self.values["scaled_grad"] = g
+        if g < self.gtol:
+            return f"scaled gradient {g:.2g} < gtol {self.gtol:g}"
+        return None
+
+    def step(self, old: float, new: float, dtheta, predicted: bool = False) -> str | None:
+        rel = abs(old - new) / max(abs(old), 1e-300)
+        step = float(np.max(np.abs(np.asarray(dtheta)))) if np.size(dtheta) else 0.0
+        self.values.update(rel_change=rel, step_norm=step)
+        if rel < self.ftol and step < self.xtol:
+            what = "Gauss-Newton step: predicted" if predicted else "last step: actual"
+            return (
+                f"{what} relative loss change {rel:.2g} < ftol {self.ftol:g}, step "
+                f"{step:.2g} < xtol {self.xtol:g} (log units)"
+            )
+        return None
+
+    def not_met(self, why: str) -> str:
+        v = self.values
+        return (
+            f"{why} (scaled gradient {v['scaled_grad']:.2g}, last relative change "
+            f"{v['rel_change']:.2g}, last step {v['step_norm']:.2g}; tolerances gtol "
+            f"{self.gtol:g}, ftol {self.ftol:g}, xtol {self.xtol:g})"
+        )
+
+
 def fit(
     rig: Rig,
     target: SpectralTarget,
     *,
     space: ParamSpace,
     start=None,
-    method: str = "adam",
-    steps: int = 100,
+    method: str = DEFAULT_METHOD,
+    steps: int | None = None,
     duration: float = 0.25,
     seeds: int = 4,
     seed: int = 0,
@@ -247,6 +395,10 @@ def fit(
     resample: bool | None = None,
     patience: int = 15,
     tol: float = 1e-3,
+    ftol: float = CONVERGENCE["ftol"],
+    xtol: float = CONVERGENCE["xtol"],
+    gtol: float = CONVERGENCE["gtol"],
+    restarts: int = 0,
     dt: float = DEFAULT_DT,
     settle: float = DEFAULT_SETTLE,
     checkpoint: str | os.PathLike | None = None,
@@ -266,11 +418,12 @@ def fit(
         start: starting values [SI] of ``space.paths`` (default: the space's reference
             values). A new start with the same space and target reuses the compiled
             programs.
-        method: "adam" (gradient descent with optax) or "lm" (Levenberg-Marquardt).
-        steps: most optimisation steps (LM: iterations).
+        method: one of `METHODS` (module docstring); default `DEFAULT_METHOD`.
+        steps: most iterations (default 30 for the least-squares methods, 100 for
+            L-BFGS and Adam).
         duration: simulated duration per seed and step [s].
         seeds: slip seeds simulated and averaged (as spectra) per step.
-        seed: seed of the slip draws.
+        seed: seed of the slip draws (and of the restarts' starts).
         learning_rate: Adam's rate in log units (0.05 = 5 % per step at most,
             roughly) or an optax schedule (step -> rate).
         optimizer: any optax optimiser instead of Adam.
@@ -279,13 +432,19 @@ def fit(
             were 1 dB rms and independent every `HANN_ENBW` bins. It keeps what the
             data do not constrain near its start instead of wandering to the bounds;
             ``math.inf`` removes it.
-        resample: draw fresh slip seeds every step (default True for Adam, False
-            for LM, which needs a deterministic objective).
-        patience, tol: stop when the loss has not improved by a relative ``tol``
-            for ``patience`` steps (LM: when a step improves it by less than tol).
+        resample: draw fresh slip seeds every step (Adam only; default True for
+            Adam). A resampled objective is not deterministic: such a fit never
+            reports convergence.
+        patience, tol: Adam with resampling: stop when the loss has not improved by
+            a relative ``tol`` for ``patience`` steps (reported as not converged).
+        ftol, xtol, gtol: the convergence tests (module docstring).
+        restarts: refit from this many further starts (the start times random
+            factors in `RESTART_FACTORS`, same objective and prior); 'identified'
+            then needs every restart to converge and agree within `AGREE_STD` std.
         dt, settle: integration step and settling time [s] of the simulations.
         checkpoint: file (.npz) to save the fit's state to every
-            ``checkpoint_every`` steps; with ``resume``, a fit starts from it.
+            ``checkpoint_every`` steps (lm, lbfgs, adam); with ``resume``, a fit
+            starts from it.
         progress: show a progress bar (stderr).
         covariance: compute the Laplace covariance at the end (one Jacobian); without
             it ``std`` is NaN and ``status`` 'not computed'.
@@ -299,105 +458,381 @@ def fit(
         ParameterError: bad settings; SimulationError: the starting rig does not
         simulate.
     """
-    if method not in ("adam", "lm"):
-        raise ParameterError(f"method must be 'adam' or 'lm', got {method!r}")
+    if method not in METHODS:
+        raise ParameterError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    if steps is None:
+        steps = 100 if method in ("adam", "lbfgs") else 30
     for name, v in (("steps", steps), ("seeds", seeds), ("checkpoint_every", checkpoint_every)):
-        if not (isinstance(v, int) and v >= 1):
+        if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
             raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+    if not (isinstance(restarts, int) and restarts >= 0):
+        raise ParameterError(f"restarts must be a non-negative integer, got {restarts!r}")
+    for name, v in (("ftol", ftol), ("xtol", xtol), ("gtol", gtol)):
+        if not (math.isfinite(v) and v >= 0):
+            raise ParameterError(f"{name} must be finite and >= 0, got {v!r}")
+    if not callable(learning_rate) and not (
+        math.isfinite(float(learning_rate)) and learning_rate > 0
+    ):
+        raise ParameterError(f"learning_rate must be finite and > 0, got {learning_rate!r}")
+    if not (prior_std > 0):
+        raise ParameterError(f"prior_std must be > 0 (inf: no prior), got {prior_std!r}")
     if resume and checkpoint is None:
         raise ParameterError("resume needs a checkpoint file")
+    if checkpoint is not None and method.startswith("optx"):
+        raise ParameterError(f"method {method!r} runs as one program: no checkpoints")
     validate_rig(rig)
     resample = (method == "adam") if resample is None else resample
+    if resample and method != "adam":
+        raise ParameterError("resample=True needs method='adam'")
     plan, dt_used = make_plan(duration, target.fs, dt=dt, settle=settle, channels=(rig.sensor,))
     need = max(target.nperseg)
     if plan.n_out < need:
         raise ParameterError(
             f"duration={duration} s gives {plan.n_out} samples, fewer than nperseg={need}"
         )
-    if not (prior_std > 0):
-        raise ParameterError(f"prior_std must be > 0 (inf: no prior), got {prior_std!r}")
-    problem = _Problem(rig, jnp.zeros(space.size), space, target, plan, dt_used, prior_std)
     t_start = time.perf_counter()
     fixed = _keys(seed, 0, seeds)  # the seeds of the start/final evaluations (and LM)
 
     theta0 = jnp.zeros(space.size) if start is None else jnp.asarray(space.theta(start))
     if not bool(jnp.all(jnp.isfinite(theta0))):
         raise ParameterError("start values must be positive and finite")
-    theta = space.clip(theta0)
-    problem = eqx.tree_at(lambda p: p.prior_mean, problem, theta)
+    theta0 = space.clip(theta0)
+    problem = _Problem(rig, theta0, space, target, plan, dt_used, prior_std)
+
+    initial_loss, ok0 = _loss(problem, theta0, fixed)
+    if not bool(ok0) or not np.isfinite(float(initial_loss)):
+        raise SimulationError("the starting rig does not simulate (non-finite or failed solve)")
+    initial_loss = float(initial_loss) - _prior_part(problem, theta0)
+
+    run_kw = dict(
+        method=method,
+        steps=steps,
+        seeds=seeds,
+        seed=seed,
+        learning_rate=learning_rate,
+        optimizer=optimizer,
+        resample=resample,
+        patience=patience,
+        tol=tol,
+        crit=(ftol, xtol, gtol),
+        fixed=fixed,
+    )
+    main = _run(
+        problem,
+        theta0,
+        progress=progress,
+        callback=callback,
+        checkpoint=checkpoint,
+        checkpoint_every=checkpoint_every,
+        resume=resume,
+        **run_kw,
+    )
+    theta = main["theta"]
+    fitted = space.values(theta)
+
+    n = space.size
+    reasons = [""] * n
+    if covariance:
+        if main.get("jac") is not None:
+            r, jac = main["r"], main["jac"]
+        else:
+            r, jac, _ = _residuals_and_jacobian(problem, theta, fixed)
+            r, jac = np.asarray(r), np.asarray(jac)
+        rel_std, lam_f, vec = _covariance(r, jac, target.n_residuals, prior_std)
+        final = r[: target.n_residuals]
+        final_loss = float(final @ final)
+        main["objective"] = float(r @ r)
+        if main["converged"]:
+            loose = min(UNCONSTRAINED_STD, 0.5 * prior_std)  # the data halve the prior's std?
+            status = []
+            for i, s in enumerate(rel_std):
+                if s < IDENTIFIED_STD:
+                    status.append("identified")
+                    reasons[i] = f"std {100 * s:.3g} % < {100 * IDENTIFIED_STD:g} %"
+                elif s < loose:
+                    status.append("weak")
+                    reasons[i] = f"std {100 * s:.3g} % >= {100 * IDENTIFIED_STD:g} %"
+                else:
+                    status.append("unconstrained")
+                    reasons[i] = (
+                        f"std {100 * s:.3g} % >= {100 * loose:g} %: the data barely inform it"
+                    )
+        else:
+            status = ["not converged"] * n
+            reasons = [f"the fit did not converge: {main['reason']}"] * n
+    else:
+        rel_std, lam_f, vec = np.full(n, np.nan), np.full(n, np.nan), np.full((n, n), np.nan)
+        status = ["not computed"] * n
+        main["objective"] = float(_loss(problem, theta, fixed)[0])
+        final_loss = main["objective"] - _prior_part(problem, theta)
+
+    # restarts: same objective (prior about the same start), other starting points
+    runs, spread = [], None
+    if restarts:
+        rng = np.random.default_rng([seed, 7919])
+        lo, hi = (math.log(f) for f in RESTART_FACTORS)
+        for _ in range(restarts):
+            th_k = space.clip(theta0 + jnp.asarray(rng.uniform(lo, hi, n)))
+            rk = _run(
+                problem,
+                th_k,
+                progress=progress,
+                callback=None,
+                checkpoint=None,
+                checkpoint_every=checkpoint_every,
+                resume=False,
+                **run_kw,
+            )
+            fk = float(_loss(problem, rk["theta"], fixed)[0])
+            runs.append(
+                {
+                    "start": space.values(th_k),
+                    "fitted": space.values(rk["theta"]),
+                    "theta": np.asarray(rk["theta"]),
+                    "objective": fk,
+                    "final_loss": fk - _prior_part(problem, rk["theta"]),
+                    "converged": rk["converged"],
+                    "reason": rk["reason"],
+                    "steps": rk["steps"],
+                    "evaluations": rk["evaluations"],
+                }
+            )
+        dev = np.abs(np.stack([ru["theta"] for ru in runs]) - np.asarray(theta)[None, :])
+        spread = dev.max(axis=0)
+        best = main["objective"]
+        for i in range(n):
+            if status[i] != "identified":
+                continue
+            why = []
+            for k, ru in enumerate(runs):
+                if not ru["converged"]:
+                    why.append(f"restart {k + 1} did not converge")
+                elif dev[k, i] > AGREE_STD * rel_std[i]:
+                    why.append(
+                        f"restart {k + 1} ended {100 * dev[k, i]:.3g} % away, more than "
+                        f"{AGREE_STD:g} std ({100 * rel_std[i]:.3g} %)"
+                    )
+                elif ru["objective"] < best * (1 - 10 * ftol) and ru["objective"] < best - 1e-12:
+                    why.append(f"restart {k + 1} found a lower loss: the fit is a local minimum")
+            if why:
+                status[i] = "weak"
+                reasons[i] = "downgraded from identified: " + "; ".join(why)
+            else:
+                reasons[i] += f"; {restarts} restart(s) agree within {AGREE_STD:g} std"
+
+    out = rig
+    for p, v in zip(space.paths, fitted):
+        out = set_path(out, p, float(v))
+    message = ("converged: " if main["converged"] else "not converged: ") + main["reason"]
+    return FitResult(
+        rig=out,
+        paths=space.paths,
+        initial=space.values(theta0),
+        fitted=fitted,
+        std=rel_std * fitted,
+        rel_std=rel_std,
+        status=status,
+        eigenvalues=lam_f,
+        eigenvectors=vec,
+        history=main["history"],
+        initial_loss=initial_loss,
+        final_loss=final_loss,
+        steps=main["steps"],
+        wall_s=time.perf_counter() - t_start,
+        method=method,
+        message=message,
+        units=space.units(),
+        converged=main["converged"],
+        reason=main["reason"],
+        criteria=main["criteria"],
+        evaluations=main["evaluations"] + sum(ru["evaluations"] for ru in runs),
+        status_reason=reasons,
+        restarts=runs,
+        spread=spread,
+    )
+
+
+def _prior_part(problem: _Problem, theta) -> float:
+    if not math.isfinite(problem.prior_std):
+        return 0.0
+    d = np.asarray(theta) - np.asarray(problem.prior_mean)
+    return HANN_ENBW / problem.target.n_residuals / problem.prior_std**2 * float(d @ d)
+
+
+def _run(
+    problem: _Problem,
+    theta,
+    *,
+    method,
+    steps,
+    seeds,
+    seed,
+    learning_rate,
+    optimizer,
+    resample,
+    patience,
+    tol,
+    crit,
+    fixed,
+    progress,
+    callback,
+    checkpoint,
+    checkpoint_every,
+    resume,
+) -> dict:
+    """One optimisation from theta. Returns a dict: theta, converged, reason, steps,
+    evaluations, history, criteria, objective, and (when the last iteration computed
+    it at the final theta) r and jac."""
+    space = problem.space
+    c = _Criteria(*crit)
     history: list[float] = []
-    step0 = 0
+    step0, evals = 0, 0
     ckpt = pathlib.Path(checkpoint) if checkpoint is not None else None
+    opt = opt_state = None
     if method == "adam":
         opt = optimizer or optax.adam(learning_rate)
         opt_state = opt.init(theta)
+    elif method == "lbfgs":
+        opt_state = _LBFGS.init(theta)
     lr_scale, lam = 1.0, 1e-2
     if resume and ckpt is not None and ckpt.exists():
         st = _load_checkpoint(ckpt, space.paths, method)
         theta = jnp.asarray(st["theta"])
         history, step0, lr_scale, lam = st["history"], st["step"], st["lr_scale"], st["lam"]
-        if method == "adam":
+        if opt_state is not None:
             treedef = jax.tree.structure(opt_state)
             opt_state = jax.tree.unflatten(treedef, [jnp.asarray(v) for v in st["opt_leaves"]])
 
-    initial_loss, ok0 = _loss(problem, theta0, fixed)
-    if not bool(ok0) or not np.isfinite(float(initial_loss)):
-        raise SimulationError("the starting rig does not simulate (non-finite or failed solve)")
-    initial_loss = float(initial_loss)
+    if method.startswith("optx"):
+        cls = optx.LevenbergMarquardt if method == "optx-lm" else optx.GaussNewton
+        # optimistix's Cauchy test on the step (|dtheta| < atol + rtol |theta|) and on
+        # the objective; theta ~ 0 here, so atol = xtol
+        solver = cls(rtol=c.ftol, atol=c.xtol)
+        th, n_steps, ok = _optx_solve(problem, theta, fixed, solver, steps)
+        theta = space.clip(th)
+        r, jac, okj = _residuals_and_jacobian(problem, theta, fixed)
+        r, jac = np.asarray(r), np.asarray(jac)
+        value = float(r @ r)
+        g = _scaled_gradient(2 * jac.T @ r, value, theta, space)
+        by_grad = c.gradient(g)
+        n_steps = int(n_steps)
+        if bool(ok):
+            reason = (
+                f"optimistix {cls.__name__} met its tolerances (rtol {c.ftol:g}, atol {c.xtol:g})"
+            )
+            reason += f"; {by_grad}" if by_grad else f"; scaled gradient {g:.2g}"
+            converged = True
+        else:
+            converged = by_grad is not None and bool(okj)
+            reason = by_grad if converged else c.not_met(f"maximum of {steps} iterations reached")
+        return dict(
+            theta=theta,
+            converged=converged,
+            reason=reason,
+            steps=n_steps,
+            evaluations=n_steps + 1,
+            history=[value],
+            criteria=dict(c.values),
+            objective=value,
+            r=r,
+            jac=jac,
+        )
 
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=steps, initial=step0, desc=f"fit ({method})", file=sys.stderr)
-    message = f"stopped after the maximum of {steps} steps"
+    converged, reason = False, None
     best, since_best = (min(history) if history else math.inf), 0
     step = step0
+    last_r = last_jac = None
+    prev_value, prev_theta = None, None
+    value = math.nan
     while step < steps:
+        last_r = last_jac = None
         if method == "adam":
             keys = _keys(seed, step + 1, seeds) if resample else fixed
             value, grad, ok = _value_and_grad(problem, theta, keys)
+            evals += 1
             value = float(value)
             if not (bool(ok) and np.isfinite(value) and bool(jnp.all(jnp.isfinite(grad)))):
                 lr_scale *= 0.5
                 history.append(math.nan)
                 _say(bar, f"step {step}: non-finite loss or gradient; rejected, rate x{lr_scale}")
                 if lr_scale < 1e-3:
-                    message = "stopped: repeated non-finite steps"
+                    reason = "stopped: repeated non-finite steps"
                     break
                 step += 1
                 continue
+            if not resample:
+                if prev_value is not None:
+                    reason = c.step(prev_value, value, theta - prev_theta)
+                reason = c.gradient(_scaled_gradient(grad, value, theta, space)) or reason
+                if reason:
+                    converged = True
+                    history.append(value)
+                    break
+            prev_value, prev_theta = value, theta
             with jax.numpy_dtype_promotion("standard"):  # optax mixes int counts and floats
                 updates, opt_state = opt.update(grad, opt_state, theta)
             theta = space.clip(theta + lr_scale * updates)
             history.append(value)
-        else:
+        elif method == "lbfgs":
+            new_theta, new_state, value, grad, n_ls = _lbfgs_step(problem, theta, opt_state, fixed)
+            value = float(value)
+            evals += int(n_ls) + (step == step0)  # the first value and gradient
+            if not (np.isfinite(value) and bool(jnp.all(jnp.isfinite(grad)))):
+                reason = f"stopped: non-finite loss or gradient at iteration {step}"
+                break
+            # the tests at theta (value and gradient there), before its update
+            if prev_value is not None:
+                reason = c.step(prev_value, value, theta - prev_theta)
+            reason = c.gradient(_scaled_gradient(grad, value, theta, space)) or reason
+            history.append(value)
+            if reason:
+                converged = True
+                break
+            prev_value, prev_theta = value, theta
+            theta, opt_state = space.clip(new_theta), new_state
+        else:  # lm
             r, jac, ok = _residuals_and_jacobian(problem, theta, fixed)
+            evals += 1
             r, jac = np.asarray(r), np.asarray(jac)
             value = float(r @ r)
             if not (bool(ok) and np.all(np.isfinite(jac)) and np.isfinite(value)):
                 raise SimulationError(f"LM iteration {step}: non-finite residuals or Jacobian")
             history.append(value)
             jtj, g = jac.T @ jac, jac.T @ r
+            by_grad = c.gradient(_scaled_gradient(2 * g, value, theta, space))
+            # the (nearly undamped) Gauss-Newton step from here: its predicted decrease
+            # and size; not the last damped step's, which a large damping makes small
+            a0 = jtj + 1e-10 * np.diag(np.maximum(np.diag(jtj), 1e-12 * np.trace(jtj)))
+            d_gn = np.linalg.solve(a0, g)
+            pred = float(r @ r - np.sum((r - jac @ d_gn) ** 2))
+            by_gn = c.step(value, value - pred, d_gn, predicted=True)
+            if by_grad or by_gn:
+                converged, reason, last_r, last_jac = True, by_grad or by_gn, r, jac
+                step += 1
+                break
             accepted = False
-            for _ in range(10):  # raise the damping until a step lowers the loss
+            for _ in range(12):  # raise the damping until a step lowers the loss
                 a = jtj + lam * np.diag(np.maximum(np.diag(jtj), 1e-12 * np.trace(jtj)))
                 trial = space.clip(theta - np.linalg.solve(a, g))
                 new, ok_t = _loss(problem, trial, fixed)
+                evals += 1
                 new = float(new)
                 if bool(ok_t) and np.isfinite(new) and new < value:
-                    theta, accepted = trial, True
+                    accepted = True
                     lam = max(lam / 3.0, 1e-7)
                     break
                 lam *= 4.0
             if not accepted:
-                message = "converged: no LM step lowers the loss"
+                reason = c.not_met("stalled: no damped step lowers the loss")
+                last_r, last_jac = r, jac
                 step += 1
                 break
-            if (value - new) < tol * value:
-                message = f"converged: relative improvement below {tol}"
-                step += 1
-                break
+            theta = trial
         step += 1
         if value < best * (1 - tol):
             best, since_best = value, 0
@@ -409,7 +844,7 @@ def fit(
         if callback is not None:
             callback(step, value, space.values(theta))
         if ckpt is not None and (step % checkpoint_every == 0 or step == steps):
-            leaves = jax.tree.leaves(opt_state) if method == "adam" else []
+            leaves = jax.tree.leaves(opt_state) if opt_state is not None else []
             _save_checkpoint(
                 ckpt,
                 {
@@ -423,54 +858,32 @@ def fit(
                     "opt_leaves": leaves,
                 },
             )
-        if method == "adam" and since_best >= patience:
-            message = f"early stop: no relative improvement of {tol} in {patience} steps"
+        if method == "adam" and resample and since_best >= patience:
+            reason = (
+                f"early stop: no relative improvement of {tol} in {patience} steps (fresh "
+                "seeds every step: a stochastic objective, convergence not tested)"
+            )
             break
     if bar is not None:
         bar.close()
-
-    fitted = space.values(theta)
-    if covariance:
-        r, jac, ok = _residuals_and_jacobian(problem, theta, fixed)
-        r, jac = np.asarray(r), np.asarray(jac)
-        rel_std, lam_f, vec = _covariance(r, jac, target.n_residuals, prior_std)
-        loose = min(UNCONSTRAINED_STD, 0.5 * prior_std)  # the data halve the prior's std, or not
-        status = [
-            "identified" if s < IDENTIFIED_STD else "weak" if s < loose else "unconstrained"
-            for s in rel_std
-        ]
-        final = r[: target.n_residuals]
-        final_loss = float(final @ final)
-    else:
-        n = space.size
-        rel_std, lam_f, vec = np.full(n, np.nan), np.full(n, np.nan), np.full((n, n), np.nan)
-        status = ["not computed"] * n
-        final_loss = float(_loss(problem, theta, fixed)[0])
-        if math.isfinite(prior_std):  # the spectral part only
-            d = np.asarray(theta) - np.asarray(problem.prior_mean)
-            final_loss -= HANN_ENBW / target.n_residuals / prior_std**2 * float(d @ d)
-    out = rig
-    for p, v in zip(space.paths, fitted):
-        out = set_path(out, p, float(v))
-    return FitResult(
-        rig=out,
-        paths=space.paths,
-        initial=space.values(theta0),
-        fitted=fitted,
-        std=rel_std * fitted,
-        rel_std=rel_std,
-        status=status,
-        eigenvalues=lam_f,
-        eigenvectors=vec,
-        history=history,
-        initial_loss=initial_loss,
-        final_loss=final_loss,
+    if reason is None:
+        reason = c.not_met(f"maximum of {steps} iterations reached")
+        if method == "adam" and resample:
+            reason = f"maximum of {steps} steps reached (fresh seeds every step: not tested)"
+    out = dict(
+        theta=theta,
+        converged=converged,
+        reason=reason,
         steps=step,
-        wall_s=time.perf_counter() - t_start,
-        method=method,
-        message=message,
-        units=space.units(),
+        evaluations=evals,
+        history=history,
+        criteria=dict(c.values),
     )
+    if last_jac is not None:
+        out.update(r=last_r, jac=last_jac, objective=float(last_r @ last_r))
+    else:
+        out["objective"] = None  # computed by the caller where needed
+    return out
 
 
 def _say(bar, msg: str) -> None:
