@@ -8,7 +8,9 @@ import sys
 
 USAGE = (
     "jaxgear dataset SPEC.toml --out STORE.zarr [--resume] [--workers N | --scheduler ADDRESS] "
-    "[--chunk N] [--no-progress]\n       jaxgear dataset --example"
+    "[--chunk N] [--no-progress]\n       jaxgear dataset --out STORE.zarr --resume    "
+    "(the store's own spec)\n       jaxgear dataset --verify STORE.zarr\n"
+    "       jaxgear dataset --example"
 )
 
 
@@ -27,7 +29,13 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--resume",
         action="store_true",
-        help="complete an existing store: keep its done chunks, compute the rest",
+        help="complete an existing store: re-verify its done chunks (checksums), compute "
+        "the rest and any that fail; without SPEC, the store's own spec is used",
+    )
+    p.add_argument(
+        "--verify",
+        metavar="STORE",
+        help="check every done chunk of a store against its checksum, and report",
     )
     where = p.add_mutually_exclusive_group()
     where.add_argument(
@@ -43,19 +51,27 @@ def add_parser(sub) -> None:
 
 
 def _run(a) -> None:
-    from ._dataset import build_dataset, example_spec, load_spec
+    from ._dataset import _store_attrs, build_dataset, example_spec, load_spec, parse_spec
     from ._errors import JaxgearError, ParameterError
 
     if a.example:
         print(example_spec(), end="")
         return
-    if not a.spec:
+    if a.verify:
+        _verify(a.verify)
+        return
+    if not a.spec and not (a.resume and a.out):
         raise ParameterError(
             "give a spec: jaxgear dataset SPEC.toml --out STORE.zarr (or --example)"
         )
     if not a.out:
         raise ParameterError("--out STORE.zarr is required")
-    spec = load_spec(a.spec)  # every sample's parameters are checked before any work
+    if a.chunk is not None and a.chunk < 1:
+        raise ParameterError(f"--chunk must be an integer >= 1, got {a.chunk}")
+    if a.spec:
+        spec = load_spec(a.spec)  # every sample's parameters are checked before any work
+    else:  # --resume of a store: its own spec
+        spec = parse_spec(_store_attrs(a.out)["spec"])
     try:
         r = build_dataset(
             spec,
@@ -70,8 +86,30 @@ def _run(a) -> None:
         raise JaxgearError(
             f"interrupted; finished chunks are kept: run again with --resume to complete {a.out}"
         ) from None
+    repaired = f"; {r.repaired} done chunk(s) failed verification, recomputed" * bool(r.repaired)
     print(
         f"jaxgear: wrote {r.path}: {r.n_samples} samples in {r.n_chunks} chunks of {r.chunk} "
-        f"({r.computed} computed, {r.skipped} already done) in {r.seconds:.1f} s",
+        f"({r.computed} computed, {r.skipped} already done{repaired}) in {r.seconds:.1f} s",
         file=sys.stderr,
     )
+
+
+def _verify(store: str) -> None:
+    """``--verify``: one line on stderr; a corrupt or incomplete store is an error."""
+    from ._dataset import verify_dataset
+    from ._errors import JaxgearError
+
+    r = verify_dataset(store)
+    fix = f"recompute with: jaxgear dataset --out {store} --resume"
+    if r.corrupt:
+        listed = ", ".join(map(str, r.corrupt[:10])) + (", ..." if len(r.corrupt) > 10 else "")
+        raise JaxgearError(
+            f"{store}: {len(r.corrupt)} of {r.done} done chunk(s) fail verification "
+            f"(chunks {listed}); {fix}"
+        )
+    if r.done < r.n_chunks:
+        raise JaxgearError(
+            f"{store}: incomplete, {r.done} of {r.n_chunks} chunks done (those verified); {fix}"
+        )
+    how = "checksums match" if r.checksums else "readable (a store without checksums)"
+    print(f"jaxgear: {store}: {r.n_chunks} chunks verified, {how}", file=sys.stderr)

@@ -171,7 +171,7 @@ def _simulate(a) -> None:
     from jaxgear._loaders import AtomicOutputs, check_number, check_output
     from jaxgear._params import to_dict
     from jaxgear._plot import plot_signal
-    from jaxgear._rig import resonance_hz
+    from jaxgear._rig import resonance_hz, validate_rig
     from jaxgear._simulate import make_plan
 
     # every input and output is checked before any work
@@ -194,6 +194,7 @@ def _simulate(a) -> None:
     rig, block = _build_rig(a)
     kw = {} if a.dt is None else {"dt": a.dt}
     _, dt_used = make_plan(a.duration, a.fs, channels=(rig.sensor,), **kw)  # bad sizes fail here
+    validate_rig(rig)  # every parameter's range, before the announcement below
     _check_rates(rig, a.fs, dt_used)
     _say(
         f"jaxgear: simulating {a.duration:g} s of rig {rig.name!r} "

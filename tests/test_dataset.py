@@ -132,6 +132,9 @@ def runs(tmp_path_factory):
             if p.poll() is None:
                 p.kill()
                 p.wait()
+            for stream in (p.stdout, p.stderr):  # a deselected test never read them
+                if stream is not None and not stream.closed:
+                    stream.close()
 
 
 def _finish(runs, name):
@@ -274,7 +277,7 @@ def test_sharded_over_two_devices_matches_one_device(runs):
     assert result == {"devices": 2, "regenerated_equal": True}
     sharded, ref = _checksums(runs["dir"] / "sharded.zarr"), _checksums(runs["ref"])
     differ = {k for k in ref if sharded[k] != ref[k]}
-    assert differ <= {"signals", "devices"}, differ  # every label is the same
+    assert differ <= {"signals", "devices", "checksum"}, differ  # every label is the same
     g, r = (zarr.open_group(p, mode="r") for p in (runs["dir"] / "sharded.zarr", runs["ref"]))
     assert (g["devices"][...] == 2).all()
     # XLA's partitioned program rounds differently from the one-device program; the
@@ -294,6 +297,56 @@ def test_store_exists_and_resume_checks(runs, tmp_path):
     r = D.build_dataset(SPEC, runs["ref"], resume=True, progress=False)  # nothing to do
     assert (r.computed, r.skipped) == (0, 4)
     assert _checksums(runs["ref"]) == before
+
+
+def _corrupt(path: pathlib.Path, how: str) -> None:
+    """Damage a chunk file as bit rot, a stray writer, a full disk or a lost file would."""
+    data = path.read_bytes()
+    if how == "random bytes inside":
+        start, size = len(data) // 4, min(2000, len(data) // 2)
+        noise = np.random.default_rng(0).integers(0, 256, size, dtype=np.uint8).tobytes()
+        path.write_bytes(data[:start] + noise + data[start + size :])
+    elif how == "text at its start":
+        path.write_bytes(b"this is not a zarr chunk" + data[24:])
+    elif how == "truncated":
+        path.write_bytes(data[: len(data) // 2])
+    elif how == "missing":
+        path.unlink()
+
+
+CORRUPTIONS = ["random bytes inside", "text at its start", "truncated", "missing"]
+
+
+def test_corrupt_done_chunks_are_detected_and_repaired_by_resume(runs, tmp_path, capsys):
+    """Issue 15: each kind of damage to a done chunk (one per chunk of a copy of the
+    reference store) is found by --verify and recomputed by --resume, bit for bit."""
+    import shutil
+
+    store = tmp_path / "damaged.zarr"
+    shutil.copytree(runs["ref"], store)
+    assert cli.main(["dataset", "--verify", str(store)]) == 0
+    assert "4 chunks verified, checksums match" in capsys.readouterr().err
+    for c, how in enumerate(CORRUPTIONS):
+        _corrupt(store / "signals" / "c" / str(c) / "0" / "0", how)
+    assert zarr.open_group(store, mode="r")["done"][...].all()  # the flags still say done
+    assert D.verify_dataset(store).corrupt == (0, 1, 2, 3)
+    assert cli.main(["dataset", "--verify", str(store)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "4 of 4 done chunk(s) fail verification (chunks 0, 1, 2, 3)" in err[0]
+    # --resume without the spec: the store's own; 4 found, 4 recomputed
+    argv = ["dataset", "--out", str(store), "--resume", "--no-progress"]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert "4 computed, 0 already done; 4 done chunk(s) failed verification, recomputed" in err
+    assert _checksums(store) == _checksums(runs["ref"])
+    assert D.verify_dataset(store).ok
+    # a damaged checksum is damage too; an intact store resumes with nothing to do
+    (store / "checksum" / "c" / "2" / "0").write_bytes(b"\0" * 7)
+    r = D.build_dataset(SPEC, store, resume=True, progress=False)
+    assert (r.computed, r.skipped, r.repaired) == (1, 3, 1)
+    r = D.build_dataset(SPEC, store, resume=True, progress=False)
+    assert (r.computed, r.skipped, r.repaired) == (0, 4, 0)
+    assert _checksums(store) == _checksums(runs["ref"])
 
 
 def test_readers(runs):
@@ -426,3 +479,7 @@ def test_cli_errors_are_one_line(capsys, tmp_path):
     with pytest.raises(SystemExit):
         cli.main(["dataset", str(spec), "--out", "x", "--workers", "2", "--scheduler", "a:1"])
     assert not pathlib.Path("x").exists()
+    assert cli.main(["dataset", str(spec), "--out", str(tmp_path / "no" / "s.zarr")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert cli.main(["dataset", "--verify", str(tmp_path / "none.zarr")]) == 2
+    assert "not a Zarr store" in capsys.readouterr().err
