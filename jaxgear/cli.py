@@ -28,7 +28,9 @@ class _Parser(argparse.ArgumentParser):
         )
 
     def error(self, message):
-        self.exit(2, f"jaxgear: error: {self.prog}: {message} (see {self.prog} --help)\n")
+        command = self.prog.partition(" ")[2]  # "jaxgear simulate" -> "simulate"
+        where = f"{command}: " if command else ""
+        self.exit(2, f"jaxgear: error: {where}{message} (see {self.prog} --help)\n")
 
 
 def _parser() -> argparse.ArgumentParser:
