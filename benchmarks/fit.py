@@ -12,24 +12,41 @@ parameter, the fitted / true ratio, the Laplace std and the identifiability stat
 simulates 0.007 in inner and outer faults at the records' speed with the fitted
 parameters, at 12 kHz, and diagnoses them beside the measured 12 kHz records 105
 (inner) and 130 (outer): verdicts and kurtogram bands. Prints JSON.
+
+``default``: issue 14's first target. The "measured" record (``--measured-s``, 1 s at
+48 kHz by default) is simulated from the CWRU rig with every parameter of
+``jaxgear params --rig cwru --fittable`` and the excitation level multiplied by a
+random factor in [0.7, 1.4] (no measurement noise: the CLI's default model has
+none); then ``jaxgear fit meas.npz --rig cwru --seed 3 --out ... --report ...`` runs
+with all its defaults (in this process) and the report is compared with the truth.
+
+``methods``: the same kind of synthetic problem, smaller (``--params``, default the
+DE block and the level; ``--duration`` per seed), fitted by each of
+``--methods`` twice from the same start: the first run includes compilation, the
+second is the optimisation alone. Iterations, evaluations, wall times, final loss,
+converged flag and the error against the truth.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import sys
 import time
 
-import jax
+import jaxgear as jg
+
+jg.use_recommended_xla_flags()  # before any JAX computation: ~10x faster on CPU
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
 import identification as idf  # noqa: E402
-import jaxgear as jg  # noqa: E402
 from identification._excite import calibrate_excitation, with_excitation  # noqa: E402
 from jaxgear._params import get_path, set_path  # noqa: E402
 
@@ -100,6 +117,174 @@ def synthetic(a):
         "wall_s": round(time.perf_counter() - t0, 1),
         "identified_within_tolerance": ok,
         "params": rows,
+    }
+
+
+def _truth(rig, paths, seed):
+    rng = np.random.default_rng(seed)
+    factors = np.exp(rng.uniform(np.log(0.7), np.log(1.4), len(paths)))
+    true = np.array([float(np.asarray(get_path(rig, p))) for p in paths]) * factors
+    for p, v in zip(paths, true):
+        rig = set_path(rig, p, float(v))
+    return rig, true, factors
+
+
+def default(a):
+    """`jaxgear fit` with all defaults on a synthetic CWRU record (issue 14, target 1)."""
+    import tempfile
+
+    from jaxgear.cli import main as cli
+
+    fs = 48000.0
+    base = jg.rig("cwru")
+    paths = list(idf.fittable_paths(base))
+    exc = with_excitation(base, 0.45 * fs, a.force_psd)
+    true_rig, true, factors = _truth(exc, paths + ["operating.force_psd"], a.seed)
+    t0 = time.perf_counter()
+    sig = jg.simulate(true_rig, duration=a.measured_s, fs=fs, seed=7)
+    sim_s = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        meas = pathlib.Path(tmp) / "meas.npz"
+        np.savez(meas, accel=sig.accel, fs=np.float64(fs))
+        rep_path = pathlib.Path(tmp) / "rep.json"
+        argv = ["fit", str(meas), "--rig", "cwru", "--seed", "3", "--quiet"]
+        argv += ["--out", str(pathlib.Path(tmp) / "fitted.toml"), "--report", str(rep_path)]
+        argv += a.cli_args.split() if a.cli_args else []
+        t0 = time.perf_counter()
+        rc = cli(argv)
+        fit_s = time.perf_counter() - t0
+        rep = json.loads(rep_path.read_text()) if rep_path.exists() else {}
+    tol = {"stiffness": 0.03, "damping": 0.10, "other": 0.10}
+    rows, ok = {}, True
+    for p, t in zip(paths + ["operating.force_psd"], true):
+        r = rep.get("params", {}).get(p)
+        if r is None:
+            continue
+        err = r["fitted"] / t - 1
+        row = {
+            "kind": r["kind"],
+            "truth_over_nominal": round(float(t / r["initial"]), 4) if p in paths else None,
+            "fitted_over_truth": round(float(r["fitted"] / t), 5),
+            "rel_error": float(err),
+            "rel_std": r["rel_std"],
+            "error_in_std": float(abs(np.log(r["fitted"] / t)) / r["rel_std"])
+            if r["rel_std"]
+            else None,
+            "status": r["status"],
+            "status_reason": r.get("status_reason", ""),
+        }
+        if r["status"] == "identified":
+            row["within_2_std"] = row["error_in_std"] <= 2
+            row["within_tolerance"] = abs(err) < tol[r["kind"]]
+            ok = ok and row["within_2_std"] and row["within_tolerance"]
+        rows[p] = row
+    ident = {p for p, r in rows.items() if r["status"] == "identified"}
+    need = {"blocks.de.res_k", "blocks.de.res_c", "blocks.de.ped_ky"}
+    return {
+        "case": "issue 14 target 1: jaxgear fit with all defaults, synthetic CWRU record",
+        "command": " ".join(sys.argv),
+        "cli": "jaxgear "
+        + " ".join(a if not a.startswith("/") else pathlib.Path(a).name for a in argv),
+        "settings": {
+            "measured_s": a.measured_s,
+            "truth_seed": a.seed,
+            "factors": [round(float(f), 4) for f in factors],
+            "force_psd_nominal": a.force_psd,
+            "measurement_noise": 0.0,
+        },
+        "exit_code": rc,
+        "measured_simulation_s": round(sim_s, 1),
+        "fit_wall_s": round(fit_s, 1),
+        "method": rep.get("method"),
+        "converged": rep.get("converged"),
+        "reason": rep.get("reason"),
+        "steps": rep.get("steps"),
+        "evaluations": rep.get("evaluations"),
+        "initial_loss": rep.get("initial_loss"),
+        "final_loss": rep.get("final_loss"),
+        "targets": {
+            "converged_within_5_min": bool(rep.get("converged")) and fit_s <= 300,
+            "identified_within_2_std_and_tolerance": ok,
+            "de_res_k_res_c_ped_ky_identified": need <= ident,
+        },
+        "params": rows,
+    }
+
+
+def methods(a):
+    """Each method twice on one synthetic CWRU problem (cold: with compilation; warm)."""
+    fs = 48000.0
+    exc = with_excitation(jg.rig("cwru"), 20000.0, a.force_psd)
+    paths = (
+        a.params.split(",")
+        if a.params
+        else [
+            "blocks.de.ped_ky",
+            "blocks.de.ped_cy",
+            "blocks.de.res_k",
+            "blocks.de.res_c",
+            "blocks.de.bear_c",
+            "operating.force_psd",
+        ]
+    )
+    true_rig, true, factors = _truth(exc, paths, a.seed)
+    sig = jg.simulate(true_rig, duration=a.measured_s, fs=fs, dt=a.dt, seed=1001)
+    target = idf.make_target(sig.accel, fs, band=(500.0, 20000.0), nperseg=a.nperseg)
+    space = idf.param_space(exc, paths)  # starts from the nominal values
+    out = []
+    for m in a.methods.split(","):
+        runs = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            res = idf.fit(
+                exc,
+                target,
+                space=space,
+                method=m,
+                steps=a.steps,
+                duration=a.duration,
+                seeds=a.seeds,
+                dt=a.dt,
+                resample=False if m == "adam" else None,
+                progress=False,
+            )
+            runs.append(time.perf_counter() - t0)
+        err = res.fitted / true - 1
+        out.append(
+            {
+                "method": m,
+                "converged": res.converged,
+                "reason": res.reason,
+                "iterations": res.steps,
+                "evaluations": res.evaluations,
+                "wall_s_with_compile": round(runs[0], 1),
+                "wall_s": round(runs[1], 1),
+                "initial_loss": res.initial_loss,
+                "final_loss": res.final_loss,
+                "max_rel_error_identified": max(
+                    [abs(float(e)) for e, s in zip(err, res.status) if s == "identified"],
+                    default=None,
+                ),
+                "rel_error": {p: round(float(e), 5) for p, e in zip(paths, err)},
+                "status": dict(zip(paths, res.status)),
+            }
+        )
+        print(json.dumps(out[-1]), file=sys.stderr)
+    return {
+        "case": "method comparison, synthetic CWRU (truth = nominal x factors in [0.7, 1.4])",
+        "command": " ".join(sys.argv),
+        "settings": {
+            "params": paths,
+            "factors": [round(float(f), 4) for f in factors],
+            "steps": a.steps,
+            "duration_s": a.duration,
+            "seeds": a.seeds,
+            "measured_s": a.measured_s,
+            "nperseg": a.nperseg,
+            "dt": a.dt,
+            "machine": f"{os.cpu_count()} CPU cores (shared), load {os.getloadavg()[0]:.1f}",
+        },
+        "runs": out,
     }
 
 
@@ -198,25 +383,32 @@ def real(a):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("case", choices=["synthetic", "real"])
+    ap.add_argument("case", choices=["synthetic", "real", "default", "methods"])
+    ap.add_argument("--methods", default="lm,optx-gn,optx-lm,lbfgs")
+    ap.add_argument("--cli-args", help="default: extra jaxgear fit options")
     ap.add_argument("--rig", default="cwru")
     ap.add_argument("--method", default="lm")
     ap.add_argument("--params")
-    ap.add_argument("--steps", type=int, default=15)
+    ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--duration", type=float, default=0.1)
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--lr", type=float, default=0.05)
     ap.add_argument("--nperseg", type=int, default=512)
-    ap.add_argument("--measured-s", type=float, default=2.0)
+    ap.add_argument("--measured-s", type=float, default=None, help="(2; default: 1)")
     ap.add_argument("--noise", type=float, default=1e-3)
     ap.add_argument("--force-psd", type=float, default=1e-4)
-    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=None, help="of the start/truth (5; default: 7)")
     ap.add_argument("--predict-s", type=float, default=2.0)
     ap.add_argument("--out-dir", default="docs")
     ap.add_argument("--dt", type=float, default=jg.DEFAULT_DT, help="integration step [s]")
     ap.add_argument("--json", help="also write the JSON here")
     a = ap.parse_args()
-    result = synthetic(a) if a.case == "synthetic" else real(a)
+    if a.case == "default" and a.measured_s is None:
+        a.measured_s = 1.0
+    a.measured_s = 2.0 if a.measured_s is None else a.measured_s
+    a.seed = (7 if a.case == "default" else 5) if a.seed is None else a.seed
+    cases = {"synthetic": synthetic, "real": real, "default": default, "methods": methods}
+    result = cases[a.case](a)
     text = json.dumps(result, indent=1)
     print(text)
     if a.json:

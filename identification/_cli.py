@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+
+from ._fit import DEFAULT_METHOD, METHODS
 
 G = 9.80665  # CWRU and MFPT records are in g
 
@@ -42,8 +45,21 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--nperseg", default="1024", help="Welch segment length(s), e.g. 512,2048 (1024)"
     )
-    p.add_argument("--method", default="adam", choices=["adam", "lm"], help="optimiser (adam)")
-    p.add_argument("--steps", type=int, default=100, help="most steps (100)")
+    p.add_argument(
+        "--method",
+        default=DEFAULT_METHOD,
+        choices=list(METHODS),
+        help=f"optimiser ({DEFAULT_METHOD}: Levenberg-Marquardt, forward-mode Jacobian)",
+    )
+    p.add_argument(
+        "--steps", type=int, default=None, help="most iterations (30; lbfgs and adam: 100)"
+    )
+    p.add_argument(
+        "--restarts",
+        type=int,
+        default=0,
+        help="refit from N further perturbed starts; 'identified' needs them to agree (0)",
+    )
     p.add_argument("--lr", type=float, default=0.05, help="Adam learning rate, log units (0.05)")
     p.add_argument("--duration", type=float, default=0.1, help="simulated s per seed (0.1)")
     p.add_argument("--seeds", type=int, default=4, help="slip seeds averaged per step (4)")
@@ -79,26 +95,18 @@ def _pair(text: str, what: str) -> tuple[float, float]:
 
 
 def _run(a) -> None:
-    import time
 
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
 
     import jaxgear as jg
     from jaxgear import ParameterError
-    from jaxgear._params import get_path, to_toml
-    from jaxgear._simulate import make_plan, run
+    from jaxgear._params import get_path
+    from jaxgear._simulate import make_plan
     from jaxgear.cli import _build_rig, _say
 
     from . import fit, make_target, param_space
     from ._excite import calibrate_excitation, with_excitation
-    from ._plot import plot_fit
 
-    if not a.out.endswith(".toml"):
-        raise ParameterError(f"--out must end in .toml, got {a.out!r}")
-    if a.resume and not a.checkpoint:
-        raise ParameterError("--resume needs --checkpoint FILE")
+    _check_options(a)
     rec = jg.load_recording(a.measured, channel=a.channel, fs=a.fs)
     scale = G if rec.meta.get("format") in ("cwru", "mfpt") else 1.0
     x = rec.signal * scale
@@ -115,8 +123,22 @@ def _run(a) -> None:
     target = make_target(
         x, rec.fs, band=band, nperseg=nperseg, free_gain=a.free_gain, noise_std=a.noise
     )
-    make_plan(a.duration, rec.fs, channels=(rig.sensor,))  # bad sizes fail before compiling
-    paths = [p.strip() for p in a.params.split(",")] if a.params else None
+    # bad sizes fail before compiling or simulating
+    plan, _ = make_plan(a.duration, rec.fs, channels=(rig.sensor,))
+    need = max(target.nperseg)
+    if plan.n_out < need:
+        raise ParameterError(
+            f"--duration {a.duration:g} s gives {plan.n_out} samples at {rec.fs:g} Hz, fewer "
+            f"than the Welch segment (--nperseg {need}): use --duration >= "
+            f"{need / rec.fs:.3g} or a smaller --nperseg"
+        )
+    paths = None
+    if a.params is not None:
+        paths = [p.strip() for p in a.params.split(",")]
+        if not any(paths):
+            raise ParameterError("--params is empty: name parameters or drop the option")
+        if not all(paths):
+            raise ParameterError(f"--params {a.params!r} has an empty name")
     for p in paths or ():
         get_path(rig, p)  # an unknown name fails here, before any simulation
     if not a.no_excitation and rig.operating.force_band == 0:
@@ -128,6 +150,7 @@ def _run(a) -> None:
         f"jaxgear: fitting {space.size} parameters of rig {rig.name!r} to {a.measured} "
         f"({rec.signal.size / rec.fs:.2f} s at {rec.fs:g} Hz), band {target.band[0]:g}-"
         f"{target.band[1]:g} Hz, {a.method}, {a.seeds} seeds x {a.duration:g} s per step"
+        + (f", {a.restarts} restart(s)" if a.restarts else "")
     )
     res = fit(
         rig,
@@ -140,6 +163,7 @@ def _run(a) -> None:
         seed=a.seed,
         learning_rate=a.lr,
         prior_std=a.prior_std,
+        restarts=a.restarts,
         checkpoint=a.checkpoint,
         resume=a.resume,
         progress=not a.quiet,
@@ -150,16 +174,52 @@ def _run(a) -> None:
         f"{res.wall_s:.0f} s"
     )
     for i, p in enumerate(res.paths):
+        spread = f"  spread {100 * res.spread[i]:.3g} %" if res.restarts else ""
         _say(
             f"  {p:32s} {res.initial[i]:11.4g} -> {res.fitted[i]:11.4g} {res.units[i]:>6s}  "
-            f"std {100 * res.rel_std[i]:.3g} %  {res.status[i]}"
+            f"std {100 * res.rel_std[i]:.3g} %{spread}  {res.status[i]}"
         )
-    tmp = a.out + ".partial"
+    for i, p in enumerate(res.paths):
+        if res.status_reason[i].startswith("downgraded"):
+            _say(f"jaxgear: {p}: {res.status_reason[i]}")
+    if not res.converged:
+        _say(
+            f"jaxgear: warning: the fit did not converge ({res.reason}); every parameter "
+            "is 'not converged' and no uncertainty is reported: raise --steps or change "
+            "the start"
+        )
+    written: list = []  # (temporary, final): renamed only when everything succeeded
+    try:
+        _write_outputs(a, rec, x, rig, target, res, written)
+    except BaseException:
+        for tmp, _ in written:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+        raise
+    for tmp, final in written:
+        os.replace(tmp, final)
+        _say(f"jaxgear: wrote {final}")
+
+
+def _write_outputs(a, rec, x, rig, target, res, written) -> None:
+    import time
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxgear as jg
+    from jaxgear._params import to_toml
+    from jaxgear._simulate import make_plan, run
+    from jaxgear.cli import _say
+
+    from ._plot import plot_fit
+
+    tmp = _tmp_name(a.out)
+    written.append((tmp, a.out))
     with open(tmp, "w", encoding="utf-8") as fh:
         fh.write(f"# fitted by jaxgear fit to {os.path.basename(a.measured)}: {res.message}\n")
         fh.write(to_toml(res.rig))
-    os.replace(tmp, a.out)
-    _say(f"jaxgear: wrote {a.out}")
     if a.report:
         rep = {
             "measured": a.measured,
@@ -169,9 +229,10 @@ def _run(a) -> None:
             "jaxgear_version": jg.__version__,
             **res.report(),
         }
-        with open(a.report, "w", encoding="utf-8") as fh:
-            json.dump(rep, fh, indent=1)
-        _say(f"jaxgear: wrote {a.report}")
+        tmp = _tmp_name(a.report)
+        written.append((tmp, a.report))
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(rep, fh, indent=1, allow_nan=False)
     if a.plot:
         t0 = time.perf_counter()
         plan, dt = make_plan(a.duration, rec.fs, channels=(rig.sensor,))
@@ -180,15 +241,92 @@ def _run(a) -> None:
         for r in (rig, res.rig):
             acc = [np.asarray(run(r, k, jnp.asarray(dt), plan)[0][:, 0]) for k in keys]
             sims.append(np.stack(acc))
+        tmp = _tmp_name(a.plot)
+        written.append((tmp, a.plot))
         plot_fit(
             x,
             rec.fs,
             sims[0],
             sims[1],
             res.history,
-            a.plot,
+            tmp,
             band=target.band,
             nperseg=target.nperseg[0],
             title=f"{rig.name} fitted to {a.measured}",
         )
-        _say(f"jaxgear: wrote {a.plot} ({time.perf_counter() - t0:.0f} s)")
+        _say(f"jaxgear: plotted ({time.perf_counter() - t0:.0f} s)")
+
+
+def _tmp_name(path: str) -> str:
+    """A temporary name beside path, with its extension (matplotlib reads the format
+    from it)."""
+    head, tail = os.path.split(path)
+    return os.path.join(head, f".{tail}.partial{os.path.splitext(tail)[1]}")
+
+
+def _writable(path: str, option: str) -> None:
+    """Fail now (not after the fit) where ``path`` cannot be written."""
+    from jaxgear import ParameterError
+
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise ParameterError(f"{option} {path!r} is a directory")
+    if not os.path.isdir(folder):
+        raise ParameterError(f"{option} {path!r}: directory {folder!r} does not exist")
+    probe = os.path.join(folder, f".{os.path.basename(path)}.probe-{os.getpid()}")
+    try:
+        with open(probe, "w"):
+            pass
+        os.remove(probe)
+    except OSError as e:
+        raise ParameterError(f"{option} {path!r} cannot be written: {e.strerror}") from None
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise ParameterError(f"{option} {path!r} cannot be written: permission denied")
+
+
+def _check_options(a) -> None:
+    """Every option that needs no data, checked before any file is read or simulated."""
+    from jaxgear import ParameterError
+
+    if not a.out.endswith(".toml"):
+        raise ParameterError(f"--out must end in .toml, got {a.out!r}")
+    if a.resume and not a.checkpoint:
+        raise ParameterError("--resume needs --checkpoint FILE")
+    if a.steps is not None and a.steps < 1:
+        raise ParameterError(f"--steps must be >= 1, got {a.steps}")
+    if a.seeds < 1:
+        raise ParameterError(f"--seeds must be >= 1, got {a.seeds}")
+    if a.restarts < 0:
+        raise ParameterError(f"--restarts must be >= 0, got {a.restarts}")
+    if not (math.isfinite(a.lr) and a.lr > 0):
+        raise ParameterError(f"--lr must be a finite number > 0, got {a.lr:g}")
+    if not (a.prior_std > 0):  # inf: no prior; nan, 0 and negatives fail
+        raise ParameterError(f"--prior-std must be > 0 (inf: no prior), got {a.prior_std:g}")
+    if not (math.isfinite(a.duration) and a.duration > 0):
+        raise ParameterError(f"--duration must be a finite number > 0, got {a.duration:g}")
+    if not (math.isfinite(a.noise) and a.noise >= 0):
+        raise ParameterError(f"--noise must be finite and >= 0, got {a.noise:g}")
+    if a.checkpoint and a.method.startswith("optx"):
+        raise ParameterError(f"--method {a.method} runs as one program: no --checkpoint")
+    if a.report and not a.report.endswith(".json"):
+        raise ParameterError(f"--report must end in .json, got {a.report!r}")
+    if a.plot:
+        from matplotlib.figure import Figure
+
+        ext = os.path.splitext(a.plot)[1].lstrip(".").lower()
+        formats = Figure().canvas.get_supported_filetypes()
+        if ext not in formats:
+            raise ParameterError(
+                f"--plot {a.plot!r}: unsupported format {ext or '(none)'!r}; use one of "
+                + ", ".join(sorted(formats))
+            )
+    outs = [("--out", a.out), ("--report", a.report), ("--plot", a.plot)]
+    outs.append(("--checkpoint", a.checkpoint))
+    seen = {}
+    for option, path in outs:
+        if path:
+            full = os.path.abspath(path)
+            if full in seen:
+                raise ParameterError(f"{option} and {seen[full]} name the same file {path!r}")
+            seen[full] = option
+            _writable(path, option)

@@ -173,7 +173,7 @@ def cwru_lm_fit(cwru_case):
         space=space,
         start=start,
         method="lm",
-        steps=10,
+        steps=15,
         duration=DUR,
         dt=DT,
         seeds=SEEDS,
@@ -184,6 +184,7 @@ def cwru_lm_fit(cwru_case):
 
 def test_lm_recovers_known_cwru_parameters(cwru_lm_fit):
     res, true = cwru_lm_fit
+    assert res.converged, res.reason
     ident = _check_recovery(res, true)
     # the resonator the sensor sits on and the excitation level must be constrained
     assert {"blocks.de.res_k", "blocks.de.res_c", "operating.force_psd"} <= ident
@@ -255,7 +256,7 @@ def test_nan_guard_rejects_steps_and_shrinks_the_rate(cwru_case, monkeypatch, ca
         progress=False,
         covariance=False,
     )
-    assert res.message == "stopped: repeated non-finite steps"
+    assert res.reason == "stopped: repeated non-finite steps" and not res.converged
     assert all(np.isnan(h) for h in res.history) and len(res.history) == 10
     np.testing.assert_allclose(res.fitted, start, rtol=1e-12)  # nothing moved
     assert "rejected, rate x0.5" in capsys.readouterr().err
@@ -291,3 +292,195 @@ def test_lm_recovers_known_unsw_parameters():
     ident = _check_recovery(res, true)
     assert {"blocks.out_a.res_k", "operating.force_psd"} <= ident
     assert res.final_loss < 0.2 * res.initial_loss
+
+
+# --- convergence reporting, status rules, restarts (CI-sized: 0.03 s per seed) -------
+
+SMALL_DUR, SMALL_SEEDS, SMALL_NPERSEG = 0.03, 2, 256
+
+
+@pytest.fixture(scope="module")
+def small_case():
+    """Three parameters of the DE block, 0.03 s x 2 seeds per evaluation: one compile
+    of the loss and the Jacobian serves every test below."""
+    rig = with_excitation(jg.rig("cwru"), 20000.0, 1e-4)
+    sig = jg.simulate(rig, duration=0.3, fs=FS, dt=DT, seed=101, noise_std=1e-3, noise_seed=7)
+    target = idf.make_target(sig.accel, FS, band=BAND, nperseg=SMALL_NPERSEG, noise_std=1e-3)
+    paths = ["blocks.de.res_k", "blocks.de.res_c", "operating.force_psd"]
+    space = idf.param_space(rig, paths)
+    true = np.array([float(np.asarray(get_path(rig, p))) for p in paths])
+    start = true * np.array([1.3, 0.8, 1.25])
+    kw = dict(space=space, start=start, duration=SMALL_DUR, dt=DT, seeds=SMALL_SEEDS)
+    return rig, target, true, kw
+
+
+@pytest.fixture(scope="module")
+def small_fit(small_case):
+    rig, target, true, kw = small_case
+    return idf.fit(rig, target, progress=False, **kw), true
+
+
+def test_default_method_is_the_converging_one():
+    import inspect
+
+    from identification import _cli
+
+    assert inspect.signature(idf.fit).parameters["method"].default == "lm" == _fit.DEFAULT_METHOD
+    assert _cli.DEFAULT_METHOD == "lm" and set(_fit.METHODS) >= {"lm", "lbfgs", "adam"}
+
+
+def test_converged_fit_reports_converged_and_statuses(small_fit):
+    res, true = small_fit
+    assert res.method == "lm" and res.converged, res.reason
+    assert "<" in res.reason and res.message.startswith("converged")
+    assert res.steps < 30 and res.final_loss < 0.5 * res.initial_loss
+    assert set(res.status) <= {"identified", "weak", "unconstrained"}
+    assert res.status[0] == "identified"  # res_k: the resonance the sensor sits on
+    for i, s in enumerate(res.status):
+        if s == "identified":
+            assert abs(res.fitted[i] / true[i] - 1) < 3 * res.rel_std[i] + 0.03
+    rep = json.loads(json.dumps(res.report(), allow_nan=False))
+    assert rep["converged"] is True and rep["reason"] == res.reason
+    assert set(rep["criteria"]) == {"rel_change", "step_norm", "scaled_grad"}
+    assert all("std" in rep["params"][p]["status_reason"] for p in res.paths)
+
+
+def test_fit_cut_off_by_max_steps_is_not_converged(small_case):
+    rig, target, true, kw = small_case
+    res = idf.fit(rig, target, steps=1, progress=False, **kw)
+    assert not res.converged and res.steps == 1
+    assert "maximum of 1 iterations" in res.reason and res.message.startswith("not converged")
+    assert res.status == ["not converged"] * 3
+    assert all(r.startswith("the fit did not converge") for r in res.status_reason)
+    rep = res.report()
+    assert rep["converged"] is False
+    assert {v["status"] for v in rep["params"].values()} == {"not converged"}
+
+
+def test_restarts_agree_and_show_the_spread(small_case):
+    rig, target, true, kw = small_case
+    res = idf.fit(rig, target, restarts=2, progress=False, **kw)
+    assert res.converged and len(res.restarts) == 2
+    assert all(r["converged"] for r in res.restarts)
+    assert res.spread.shape == (3,) and np.all(res.spread < 0.01)
+    assert res.status[0] == "identified" and "2 restart(s) agree" in res.status_reason[0]
+    rep = json.loads(json.dumps(res.report(), allow_nan=False))
+    p = rep["params"]["blocks.de.res_k"]
+    assert len(p["restart_fitted"]) == 2 and p["spread"] == pytest.approx(res.spread[0])
+    assert len(rep["restarts"]) == 2 and rep["restarts"][0]["converged"] is True
+
+
+def test_restart_disagreement_or_failure_downgrades_identified(small_case, monkeypatch):
+    rig, target, true, kw = small_case
+    monkeypatch.setattr(_fit, "AGREE_STD", 1e-9)  # any difference at all disagrees
+    res = idf.fit(rig, target, restarts=1, progress=False, **kw)
+    assert "identified" not in res.status
+    assert res.status[0] == "weak" and "ended" in res.status_reason[0]
+    assert "downgraded from identified" in res.status_reason[0]
+    monkeypatch.undo()
+
+    real_run, calls = _fit._run, []
+
+    def second_fails(*args, **kwargs):
+        out = real_run(*args, **kwargs)
+        calls.append(1)
+        if len(calls) == 2:  # the restart
+            out = {**out, "converged": False, "reason": "maximum of 1 iterations reached"}
+        return out
+
+    monkeypatch.setattr(_fit, "_run", second_fails)
+    res = idf.fit(rig, target, restarts=1, progress=False, **kw)
+    assert res.converged and res.status[0] == "weak"
+    assert "restart 1 did not converge" in res.status_reason[0]
+
+
+# --- jaxgear fit: validation before any simulation, honest stderr ------------------
+
+
+def _cli(argv):
+    from jaxgear.cli import main
+
+    return main(argv)
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Any simulation (the excitation calibration or a fit) fails the test."""
+    import identification._excite as ex
+
+    def boom(*a, **k):
+        raise AssertionError("a simulation ran before the options were checked")
+
+    monkeypatch.setattr(ex, "calibrate_excitation", boom)
+    monkeypatch.setattr(idf, "fit", boom)
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--duration", "0.02"], "fewer than the Welch segment"),
+        (["--duration", "-1"], "--duration must be"),
+        (["--lr", "nan"], "--lr must be a finite number"),
+        (["--params", ""], "--params is empty"),
+        (["--params", "blocks.de.res_k,,blocks.de.res_c"], "empty name"),
+        (["--steps", "0"], "--steps must be >= 1"),
+        (["--seeds", "0"], "--seeds must be >= 1"),
+        (["--restarts", "-1"], "--restarts must be >= 0"),
+        (["--prior-std", "-1"], "--prior-std must be > 0"),
+        (["--prior-std", "nan"], "--prior-std must be > 0"),
+        (["--out", "/nonexistent/dir/f.toml"], "does not exist"),
+        (["--out", "/sys/f.toml"], "cannot be written"),
+        (["--report", "/sys/r.json"], "cannot be written"),
+        (["--report", "r.txt"], "must end in .json"),
+        (["--plot", "p.xyz"], "unsupported format"),
+        (["--method", "optx-gn", "--checkpoint", "c.npz"], "no --checkpoint"),
+    ],
+)
+def test_fit_cli_rejects_bad_options_before_simulating(
+    extra, message, data_dir, tmp_path, capsys, monkeypatch, no_simulation
+):
+    monkeypatch.chdir(tmp_path)
+    normal = str(data_dir / "cwru" / "normal_0_97.mat")
+    argv = ["fit", normal, "--out", "f.toml", *extra]
+    if "--out" in extra:
+        argv = ["fit", normal, *extra]
+    assert _cli(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("jaxgear: error:") and message in err[0], err
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even a temporary
+
+
+def _canned_result(converged: bool):
+    """A FitResult as `fit` returns it, without simulating."""
+    rig = jg.rig("cwru")
+    paths = ("blocks.de.res_k",)
+    v = np.array([float(np.asarray(get_path(rig, paths[0])))])
+    n = np.full(1, np.nan)
+    return _fit.FitResult(
+        rig=rig, paths=paths, initial=v, fitted=v, std=n, rel_std=n,
+        status=["identified" if converged else "not converged"], eigenvalues=n,
+        eigenvectors=np.full((1, 1), np.nan), history=[1.0], initial_loss=2.0,
+        final_loss=1.0, steps=1, wall_s=0.1, method="lm",
+        message=("converged: x" if converged else "not converged: maximum of 1 iterations"),
+        units=["N/m"], converged=converged, reason="maximum of 1 iterations reached",
+        status_reason=[""],
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("converged", [False, True])
+def test_fit_cli_says_not_converged_and_renames_outputs(
+    converged, data_dir, tmp_path, capsys, monkeypatch
+):
+    import identification._excite as ex
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(ex, "calibrate_excitation", lambda rig, *a, **k: rig)
+    monkeypatch.setattr(idf, "fit", lambda *a, **k: _canned_result(converged))
+    normal = str(data_dir / "cwru" / "normal_0_97.mat")
+    argv = ["fit", normal, "--params", "blocks.de.res_k", "--out", "f.toml"]
+    assert _cli([*argv, "--report", "r.json", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert ("did not converge" in err) is (not converged)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.toml", "r.json"]  # no temporary
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["converged"] is converged
