@@ -3,7 +3,9 @@
 Runs each benchmark in its own process (so that memory peaks and precision settings
 belong to one program), in this order: ``perf_profile.py`` (where forward time goes),
 ``perf_forward.py`` (throughput, batches), ``perf_reference.py`` (jaxgear against the
-NumPy/SciPy reference at matched accuracy), ``perf_gradient.py`` (loss, value and
+NumPy/SciPy reference at matched accuracy), ``perf_numba.py`` (jaxgear against a
+hand-written numba RK4 of the same model, issue 12; skipped with a note if numba is
+not installed: ``pip install ".[bench]"``), ``perf_gradient.py`` (loss, value and
 gradient, memory; 0.25 s and 1 s), ``perf_precision.py`` (float32 against float64).
 Then it checks the issue's targets and writes everything to ``--out``.
 
@@ -17,6 +19,7 @@ mostly compiling). The full run took 35 min on 2 CPU cores shared with other job
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import pathlib
 import subprocess
@@ -34,6 +37,7 @@ TARGETS = {
     "compile_forward_s_max": 60.0,
     "compile_gradient_s_max": 120.0,
     "float32_psd_db_max": 0.5,
+    "jaxgear_over_numba_cpu_per_step_max": 1.0,  # issue 12
 }
 
 
@@ -48,6 +52,17 @@ def run(script: str, *args: str) -> dict:
     return doc
 
 
+def run_numba(*args: str) -> dict:
+    """``perf_numba.py``, or why it did not run (numba missing, or its agreement check
+    with the reference failed: then nothing was timed and the target is not met)."""
+    if importlib.util.find_spec("numba") is None:
+        return {"skipped": 'numba is not installed (pip install ".[bench]")'}
+    try:
+        return run("perf_numba.py", *args)
+    except subprocess.CalledProcessError as e:
+        return {"error": f"perf_numba.py exited with status {e.returncode} (see its stderr)"}
+
+
 def plan(quick: bool, gpu: bool) -> dict:
     """Arguments of every benchmark (full or smoke-test sizes)."""
     if quick:
@@ -59,6 +74,7 @@ def plan(quick: bool, gpu: bool) -> dict:
             + ["--repeats", "1"],
             "gradient": {0.03: {"forward": 1, "reverse": 1}},
             "precision": ["--duration", "0.05"],
+            "numba": ["--quick"],
         }
     forward = ["--duration", "1.0", "--batch-duration", "0.1", "--batches", "1,8,64"]
     return {
@@ -71,6 +87,8 @@ def plan(quick: bool, gpu: bool) -> dict:
             1.0: {"forward": 1, "reverse": 1, "forward_mode": 1},
         },
         "precision": ["--duration", "1.0"],
+        # UNSW paper case, 0.05 s at the default step (27k steps), median of 3
+        "numba": ["--duration", "0.05", "--repeats", "3"],
     }
 
 
@@ -85,6 +103,32 @@ def _target(wall, cpu, target: str, ok, how: str) -> dict:
         "met_cpu": None if cpu is None else bool(ok(cpu)),
         "how": how,
     }
+
+
+def numba_target(doc: dict) -> dict:
+    """Issue 12's anchor: jaxgear's per-step CPU time against the numba RK4's."""
+    out = {}
+    nb = doc.get("numba", {})
+    if "timing" in nb:
+        hi = TARGETS["jaxgear_over_numba_cpu_per_step_max"]
+        t = nb["timing"]
+        out["jaxgear_over_numba_per_step"] = _target(
+            t["ratio_wall"],
+            t["ratio_cpu"],
+            f"<= {hi}",
+            lambda v: v <= hi,
+            f"jaxgear per-step CPU time <= {hi}x numba: jit(trajectory) / the numba RK4 "
+            f"of the same field, UNSW paper case, {t['steps']} steps of {t['dt']:.4g} s, "
+            "same process and run",
+        )
+    elif nb:
+        out["jaxgear_over_numba_per_step"] = {
+            "value": None,
+            "target": "<= 1.0",
+            "met": False if "error" in nb else None,
+            "how": nb.get("error") or nb.get("skipped"),
+        }
+    return out
 
 
 def check_targets(doc: dict) -> dict:
@@ -150,6 +194,7 @@ def check_targets(doc: dict) -> dict:
         lambda v: v < TARGETS["compile_gradient_s_max"],
         "largest wall time to compile a value_and_grad program (reverse mode)",
     )
+    out.update(numba_target(doc))
     p = doc["precision"]
     out["float32_within_0.5_db"] = {
         "value": {"psd_max_db": p["psd"]["max_abs_diff_db"], "lines_db": p["lines"]["abs_diff_db"]},
@@ -178,6 +223,7 @@ def main():
     doc["profile"] = run("perf_profile.py", *p["profile"])
     doc["forward"] = run("perf_forward.py", *p["forward"])
     doc["reference"] = run("perf_reference.py", *p["reference"])
+    doc["numba"] = run_numba(*p["numba"])
     doc["gradient"] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for dur, modes in p["gradient"].items():
