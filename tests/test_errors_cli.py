@@ -263,3 +263,11 @@ def test_fs_against_what_the_file_states(tmp_path, capsys):
     ]
     assert main(["diagnose", CWRU12, "--fs", "12000", "--json", str(tmp_path / "e.json")]) == 0
     assert _strict_json((tmp_path / "e.json").read_text())["verdict"] == "inner"
+
+
+def test_docs_errors_lists_every_case():
+    """docs/errors.md shows each case of the sweep with its message."""
+    doc = (REPO / "docs" / "errors.md").read_text()
+    missing = [m for _, m in _cases(pathlib.Path("F")) if m not in doc]
+    assert not missing, missing
+    assert "docs/errors.md" in (REPO / "README.md").read_text()
