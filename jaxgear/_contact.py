@@ -18,7 +18,11 @@ from ._geometry import BearingGeometry
 
 def smooth_positive(d, sharpness):
     """Smooth max(d, 0) with transition width 1/sharpness [m]."""
-    eps = 1.0 / sharpness
+    return smooth_positive_eps(d, 1.0 / sharpness)
+
+
+def smooth_positive_eps(d, eps):
+    """`smooth_positive` with the transition width eps = 1/sharpness [m] given."""
     r = jnp.sqrt(d * d + eps * eps)
     # below onset use the algebraically equal form without cancellation
     return jnp.where(d >= 0, 0.5 * (d + r), 0.5 * eps * eps / (r - d))
@@ -29,7 +33,7 @@ def safe_power(x, n: float):
     pos = x > 0
     x_safe = jnp.where(pos, x, 1.0)
     # x sqrt(x) is exact for balls and cheaper than a general power
-    power = x_safe * jnp.sqrt(x_safe) if n == 1.5 else x_safe**n
+    power = x_safe * jnp.sqrt(x_safe) if isinstance(n, float) and n == 1.5 else x_safe**n
     return jnp.where(pos, power, 0.0)
 
 
@@ -38,20 +42,30 @@ def ball_angles(g: BearingGeometry, cage_angle, slip):
 
     Args:
         cage_angle: cage angle omega_c t + phi_0 [rad].
-        slip: per-ball slip angle [rad], shape (n_balls,); small (a few % of the
-            ball spacing), so its cos and sin are Taylor series (error < s^7/5040).
+        slip: per-ball slip angle [rad], shape (n_balls,).
 
     Returns:
         (phi, cos(phi), sin(phi)), each of shape (n_balls,).
     """
     base = 2.0 * np.pi * np.arange(g.n_balls) / g.n_balls
-    c0, s0 = np.cos(base), np.sin(base)
+    cos_phi, sin_phi = rotate_balls(np.cos(base), np.sin(base), cage_angle, slip)
+    return base + cage_angle + slip, cos_phi, sin_phi
+
+
+def rotate_balls(cos_base, sin_base, cage_angle, slip):
+    """cos and sin of base + cage_angle + slip, broadcast over the ball axis (last).
+
+    One sincos of the cage angle per bearing, angle addition for each ball, and a
+    Taylor series for the slip, which is small (a few % of the ball spacing; error <
+    s^7/5040). ``cage_angle`` has the shape of the leading axes.
+    """
     ct, st = jnp.cos(cage_angle), jnp.sin(cage_angle)
-    ca, sa = c0 * ct - s0 * st, s0 * ct + c0 * st  # angle addition: one sincos
+    ct, st = jnp.expand_dims(ct, -1), jnp.expand_dims(st, -1)
+    ca, sa = cos_base * ct - sin_base * st, sin_base * ct + cos_base * st
     s2 = slip * slip
     cs = 1.0 - s2 / 2.0 * (1.0 - s2 / 12.0 * (1.0 - s2 / 30.0))
     ss = slip * (1.0 - s2 / 6.0 * (1.0 - s2 / 20.0))
-    return base + cage_angle + slip, ca * cs - sa * ss, sa * cs + ca * ss
+    return ca * cs - sa * ss, sa * cs + ca * ss
 
 
 def contact_deflection(g: BearingGeometry, dx, dy, cos_phi, sin_phi, loss):
@@ -76,12 +90,28 @@ def contact_loads(g: BearingGeometry, d, sharpness=None) -> Float[Array, " balls
     return g.rows * g.kb * safe_power(dp, g.exponent)
 
 
+def ball_forces(dx, dy, cos_phi, sin_phi, loss, cos_alpha, clearance, load_factor, exponent, eps):
+    """Force (f_x, f_y) on the outer race of eq (1), for arrays of bearings [N].
+
+    The array form of `bearing_force` that the simulation's time loop uses: every
+    argument broadcasts against the ball axis (last); parameter-only factors come in
+    precomputed. ``load_factor`` = rows kb cos(alpha) (0 on padded balls), ``eps`` =
+    1 / sharpness [m] (None: the hard switch of eq (2)).
+    """
+    d = (dx * cos_phi + dy * sin_phi) * cos_alpha - clearance - loss  # eq (3)
+    dp = jnp.maximum(d, 0.0) if eps is None else smooth_positive_eps(d, eps)
+    qr = load_factor * safe_power(dp, exponent)
+    return jnp.sum(qr * cos_phi, axis=-1), jnp.sum(qr * sin_phi, axis=-1)
+
+
 def bearing_force(g: BearingGeometry, dx, dy, cos_phi, sin_phi, loss, sharpness=None):
     """Force (f_x, f_y) of eq (1) that the balls exert on the outer race [N].
 
     The shaft receives the opposite force. ``sharpness`` [1/m] sets the smooth
     contact switch; None gives the hard switch of eq (2).
     """
-    d = contact_deflection(g, dx, dy, cos_phi, sin_phi, loss)
-    qr = contact_loads(g, d, sharpness) * jnp.cos(g.contact_angle)
-    return jnp.sum(qr * cos_phi), jnp.sum(qr * sin_phi)
+    cos_a = jnp.cos(g.contact_angle)
+    eps = None if sharpness is None else 1.0 / sharpness
+    return ball_forces(
+        dx, dy, cos_phi, sin_phi, loss, cos_a, g.clearance, g.rows * g.kb * cos_a, g.exponent, eps
+    )

@@ -16,6 +16,8 @@ every fault type.
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -156,8 +158,8 @@ def validate_fault(f: LocalizedFault, g: BearingGeometry, where: str = "fault") 
 
 
 def _wrap(a):
-    """Angle wrapped to [-pi, pi)."""
-    return jnp.mod(a + jnp.pi, 2.0 * jnp.pi) - jnp.pi
+    """Angle wrapped to [-pi, pi] (round, not mod: a few times cheaper on the CPU)."""
+    return a - (2.0 * jnp.pi) * jnp.round(a * (0.5 / jnp.pi))
 
 
 def _sag(r, x):
@@ -165,15 +167,45 @@ def _sag(r, x):
     return r - jnp.sqrt(jnp.maximum(r**2 - x**2, 0.0))
 
 
+#: Taylor coefficients of sin(y)/y in powers of y^2, to y^20: for 0 <= y <= pi/2 the
+#: truncation error is below (pi/2)^23/23! ~ 1e-18, below double-precision rounding.
+_SIN_TAYLOR = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(11))
+
+
+def _taper(r):
+    """Raised cosine from 0 (r = 0) to 1 (r = 1), for r in [0, 1].
+
+    Evaluated as sin^2(pi r / 2) = (1 - cos(pi r)) / 2 with sin by its Taylor series
+    (11 multiply-adds, exactly 0 at r = 0): the fault profiles take it for every ball
+    at every evaluation, and a library cosine costs several times more.
+    """
+    y = (0.5 * jnp.pi) * r
+    y2 = y * y
+    acc = _SIN_TAYLOR[-1]
+    for c in _SIN_TAYLOR[-2::-1]:
+        acc = acc * y2 + c
+    s = y * acc
+    return s * s
+
+
+def _taper_rate(half_width, edge):
+    """1 / (edge h): the slope of the taper coordinate; 0 for a healthy (width 0) fault."""
+    pos = half_width > 0
+    return jnp.where(pos, 1.0 / (edge * jnp.where(pos, half_width, 1.0)), 0.0)
+
+
 def profile(u, half_width, edge):
     """Gradual depth profile in [0, 1] at angle ``u`` from the fault centre.
 
-    Flat at 1 for |u| < h(1 - edge), raised-cosine taper to 0 at |u| = h.
+    Flat at 1 for |u| < h(1 - edge), raised-cosine taper to 0 at |u| = h; 0 everywhere
+    for h = 0 (NaN-safe).
     """
-    pos = half_width > 0
-    h = jnp.where(pos, half_width, 1.0)  # NaN-safe for a healthy (width 0) fault
-    r = jnp.clip((h - jnp.abs(u)) / (edge * h), 0.0, 1.0)
-    return jnp.where(pos, 0.5 - 0.5 * jnp.cos(jnp.pi * r), 0.0)
+    return _profile(u, half_width, _taper_rate(half_width, edge))
+
+
+def _profile(u, half_width, rate):
+    """`profile` with its taper rate (`_taper_rate`) precomputed."""
+    return _taper(jnp.clip((half_width - jnp.abs(u)) * rate, 0.0, 1.0))
 
 
 def fault_depths(f: LocalizedFault, g: BearingGeometry):
@@ -190,16 +222,35 @@ def fault_depths(f: LocalizedFault, g: BearingGeometry):
     return jnp.minimum(c_dr + c_di, f.depth), jnp.minimum(c_dr - c_do, f.depth)
 
 
-def contact_loss(
-    f: LocalizedFault, g: BearingGeometry, phi, shaft_angle, spin_angle
-) -> Float[Array, " balls"]:
-    """Loss of contact beta_j C_d of each ball, summed over faults [m] (eqs 3, 7).
+class FaultArrays(eqx.Module):
+    """The faults of one or more bearings in the form the time loop reads them.
 
-    Args:
-        phi: ball angles [rad], shape (n_balls,).
-        shaft_angle: inner-race rotation omega_s t [rad].
-        spin_angle: ball spin rotation omega_spin t [rad] (eq 6 without phi_do).
+    Everything that depends only on parameters (curvature-limited depths, angular
+    widths, which contact and which ball a fault acts on) is computed once per run by
+    `fault_arrays`; `fault_loss` then does only the time-dependent work. Leading axis:
+    fault index; ``on_ball`` is (faults, balls).
     """
+
+    angle: Float[Array, " faults"]
+    edge: Float[Array, " faults"]
+    inner: Float[Array, " faults"]  # 1 for an inner-race fault (turns with the shaft)
+    race_depth: Float[Array, " faults"]  # outer/inner race: loss at the slot centre [m]
+    race_w: Float[Array, " faults"]  # its angular half-width [rad]
+    race_rate: Float[Array, " faults"]  # its taper rate (`_taper_rate`)
+    spall_out: Float[Array, " faults"]  # ball spall: depth at the outer contact [m]
+    spall_in: Float[Array, " faults"]  # ball spall: depth at the inner contact [m]
+    w_out: Float[Array, " faults"]  # ball spall: angular half-width, outer contact
+    w_in: Float[Array, " faults"]  # ball spall: angular half-width, inner contact
+    rate_out: Float[Array, " faults"]  # their taper rates
+    rate_in: Float[Array, " faults"]
+    on_ball: Float[Array, "faults balls"]  # 1 on the spalled ball of a ball fault
+    # extended (Part II) faults; None when no fault of the run has roughness knots
+    ext: tuple | None = None  # (kind, width, depth, r_inner, r_outer, roughness)
+
+
+def fault_arrays(f: LocalizedFault, g: BearingGeometry, n_balls: int | None = None) -> FaultArrays:
+    """Precompute a bearing's faults (eqs 7-11); ``n_balls`` pads the ball axis."""
+    n = g.n_balls if n_balls is None else n_balls
     d_in, d_out = fault_depths(f, g)
     x = 0.5 * f.width
     w_out = x / g.r_outer  # half of eq (11)'s angular width
@@ -208,42 +259,88 @@ def contact_loss(
     # rolling element: the ablation gives the inner contact the outer depth and width
     d_in_ball = eq * d_out + (1.0 - eq) * d_in
     w_in_ball = eq * w_out + (1.0 - eq) * w_in
-
-    def one(kind, ball, angle, edge, d_in, d_out, w_in, w_out, w_in_ball, d_in_ball):
-        # race faults: outer fixed in space, inner turning with the shaft
-        inner = kind == 2
-        race_angle = angle + jnp.where(inner, shaft_angle, 0.0)
-        race_depth = jnp.where(kind == 1, d_out, jnp.where(inner, d_in, 0.0))
-        race_w = jnp.where(inner, w_in, w_out)
-        race = race_depth * profile(_wrap(phi - race_angle), race_w, edge)
-        # eq (7): outer contact for 0 < phi_s < dphi_do, inner for pi < phi_s < pi+dphi_di
-        phi_s = spin_angle + angle
-        spall = d_out * profile(_wrap(phi_s - w_out), w_out, edge) + d_in_ball * profile(
-            _wrap(phi_s - jnp.pi - w_in_ball), w_in_ball, edge
-        )
-        on_ball = jnp.arange(g.n_balls) == ball
-        return race + jnp.where(on_ball & (kind == 3), spall, 0.0)
-
-    losses = jax.vmap(one)(
-        f.kind, f.ball, f.angle, f.edge, d_in, d_out, w_in, w_out, w_in_ball, d_in_ball
-    )
+    inner = f.kind == 2
+    ball = (f.kind == 3).astype(d_in.dtype)
+    race_w = jnp.where(inner, w_in, w_out)
+    on_ball = (jnp.arange(n)[None, :] == f.ball[:, None]) & (jnp.arange(n) < g.n_balls)[None, :]
+    ext = None
     if f.roughness.shape[-1] >= 4:  # static: only trees that hold an extended fault
-        losses = losses + jax.vmap(
-            lambda kind, angle, edge, width, depth, rough: _extended(
-                kind, angle, edge, width, depth, rough, g, phi, shaft_angle
-            )
-        )(f.kind, f.angle, f.edge, f.width, f.depth, f.roughness)
-    return jnp.sum(losses, axis=0)
+        ones = jnp.ones_like(f.width)
+        ext = (f.kind, f.width, f.depth, g.r_inner * ones, g.r_outer * ones, f.roughness)
+    return FaultArrays(
+        angle=f.angle,
+        edge=f.edge,
+        inner=inner.astype(d_in.dtype),
+        race_depth=jnp.where(f.kind == 1, d_out, jnp.where(inner, d_in, 0.0)),
+        race_w=race_w,
+        race_rate=_taper_rate(race_w, f.edge),
+        spall_out=ball * d_out,
+        spall_in=ball * d_in_ball,
+        w_out=w_out,
+        w_in=w_in_ball,
+        rate_out=_taper_rate(w_out, f.edge),
+        rate_in=_taper_rate(w_in_ball, f.edge),
+        on_ball=on_ball.astype(d_in.dtype) * ball[:, None],
+        ext=ext,
+    )
 
 
-def _extended(kind, angle, edge, width, depth, rough, g, phi, shaft_angle):
+def fault_loss(fa: FaultArrays, phi, shaft_angle, spin_angle) -> Float[Array, "faults balls"]:
+    """Loss of contact beta_j C_d of each ball for each fault [m] (eqs 3, 7).
+
+    Args:
+        fa: `fault_arrays` of the faults.
+        phi: angles of the balls each fault meets [rad], shape (faults, balls).
+        shaft_angle: inner-race rotation omega_s t [rad], shape (faults,).
+        spin_angle: ball spin rotation omega_spin t [rad] (eq 6 without phi_do),
+            shape (faults,).
+    """
+    # race faults: outer fixed in space, inner turning with the shaft
+    race_angle = fa.angle + fa.inner * shaft_angle
+    race = fa.race_depth[:, None] * _profile(
+        _wrap(phi - race_angle[:, None]), fa.race_w[:, None], fa.race_rate[:, None]
+    )
+    # eq (7): outer contact for 0 < phi_s < dphi_do, inner for pi < phi_s < pi+dphi_di;
+    # a function of time only, put on the spalled ball by a one-hot mask
+    phi_s = spin_angle + fa.angle
+    spall = fa.spall_out * _profile(_wrap(phi_s - fa.w_out), fa.w_out, fa.rate_out) + (
+        fa.spall_in * _profile(_wrap(phi_s - jnp.pi - fa.w_in), fa.w_in, fa.rate_in)
+    )
+    loss = race + fa.on_ball * spall[:, None]
+    if fa.ext is not None:
+        kind, width, depth, r_in, r_out, rough = fa.ext
+        loss = loss + jax.vmap(_extended)(
+            kind, fa.angle, fa.edge, width, depth, rough, r_in, r_out, phi, shaft_angle
+        )
+    return loss
+
+
+def contact_loss(
+    f: LocalizedFault, g: BearingGeometry, phi, shaft_angle, spin_angle
+) -> Float[Array, " balls"]:
+    """Loss of contact beta_j C_d of each ball of one bearing, summed over its faults
+    [m] (eqs 3, 7).
+
+    Args:
+        phi: ball angles [rad], shape (n_balls,).
+        shaft_angle: inner-race rotation omega_s t [rad].
+        spin_angle: ball spin rotation omega_spin t [rad] (eq 6 without phi_do).
+    """
+    fa = fault_arrays(f, g)
+    nf = f.kind.shape[0]
+    ones = jnp.ones(nf)
+    phis = jnp.broadcast_to(phi, (nf,) + jnp.shape(phi))
+    return jnp.sum(fault_loss(fa, phis, shaft_angle * ones, spin_angle * ones), axis=0)
+
+
+def _extended(kind, angle, edge, width, depth, rough, r_inner, r_outer, phi, shaft_angle):
     """Loss of contact over a rough arc of the outer (kind 4) or inner (kind 5) race.
 
     The depth is ``depth`` times a C1 Catmull-Rom interpolation of the seeded
     roughness knots across the arc, times the usual gradual profile at its ends.
     """
     inner = kind == 5
-    radius = jnp.where(inner, g.r_inner, g.r_outer)
+    radius = jnp.where(inner, r_inner, r_outer)
     half = 0.5 * width / radius
     u = _wrap(phi - angle - jnp.where(inner, shaft_angle, 0.0))
     n = rough.shape[0]

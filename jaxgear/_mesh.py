@@ -28,7 +28,7 @@ import numpy as np
 import scipy.interpolate
 from jaxtyping import Array, Float
 
-from ._contact import smooth_positive
+from ._contact import smooth_positive_eps
 from ._faults import profile
 from ._mesh_stiffness import contact_ratio, gear_geometry, mesh_table, pair_stiffness
 
@@ -81,23 +81,39 @@ def _load_weights(table: MeshTable, load):
     return i, w
 
 
+def _at_load(table: MeshTable, rows, load):
+    """``rows`` (leading axis: the table's loads) interpolated at ``load`` [N]."""
+    i, w = _load_weights(table, load)
+    return (1.0 - w) * rows[i] + w * rows[i + 1]
+
+
+def _spline(coef, step: float, n_angle: int, angle):
+    """The periodic cubic spline with coefficients ``coef`` (4, n_angle) at ``angle``."""
+    u = jnp.mod(angle, step * n_angle) / step
+    j = jnp.clip(jnp.floor(u).astype(int), 0, n_angle - 1)
+    x = (u - j.astype(u.dtype)) * step
+    c = coef[:, j]
+    return ((c[0] * x + c[1]) * x + c[2]) * x + c[3]
+
+
+def _uniform_interp(s, length, row):
+    """Linear interpolation of ``row`` on the uniform grid 0..length at s; 0 outside."""
+    n = row.shape[-1]
+    u = s * ((n - 1) / length)
+    j = jnp.clip(jnp.floor(u).astype(int), 0, n - 2)
+    w = u - j.astype(u.dtype)
+    inside = (s >= 0.0) & (s <= length)
+    return jnp.where(inside, (1.0 - w) * row[j] + w * row[j + 1], 0.0)
+
+
 def mesh_stiffness(table: MeshTable, angle, load):
     """k_m [N/m] at pinion angle ``angle`` [rad] (periodic) and mesh load [N]."""
-    u = jnp.mod(angle, table.step * table.n_angle) / table.step
-    j = jnp.clip(jnp.floor(u).astype(int), 0, table.n_angle - 1)
-    x = (u - j.astype(u.dtype)) * table.step
-    c = table.coef[:, :, j]  # (loads, 4)
-    k_rows = ((c[:, 0] * x + c[:, 1]) * x + c[:, 2]) * x + c[:, 3]
-    i, w = _load_weights(table, load)
-    return (1.0 - w) * k_rows[i] + w * k_rows[i + 1]
+    return _spline(_at_load(table, table.coef, load), table.step, table.n_angle, angle)
 
 
 def pair_stiffness_at(table: MeshTable, s, load):
     """One tooth pair's stiffness [N/m] at path position s [m] (0 outside contact)."""
-    i, w = _load_weights(table, load)
-    row = (1.0 - w) * table.pair_k[i] + w * table.pair_k[i + 1]
-    inside = (s >= 0.0) & (s <= table.pair_s[-1])
-    return jnp.where(inside, jnp.interp(s, table.pair_s, row), 0.0)
+    return _uniform_interp(s, table.pair_s[-1], _at_load(table, table.pair_k, load))
 
 
 class GearMesh(eqx.Module):
@@ -138,35 +154,81 @@ class GearMesh(eqx.Module):
         return contact_ratio(self.z1, self.z2, self.module, self.pressure_angle)
 
 
-def mesh_force(mesh: GearMesh, angle, delta, delta_dot, load):
-    """Line-of-action mesh force [N] at nominal pinion angle ``angle`` [rad]."""
-    rb1, _ = mesh.base_radii
-    period = 2 * math.pi / mesh.z1
-    delta = delta - mesh.ste_amplitude * jnp.sin(mesh.z1 * angle)  # STE input
-    d_plus = smooth_positive(delta, mesh.sharpness)
-    k = mesh_stiffness(mesh.table, angle, load)
-    force = k * d_plus
-    # the faulty pinion tooth: which pair (k = 0, 1, 2 from the newest) carries it
-    n_mesh = jnp.floor(angle / period)
-    s_new = rb1 * (angle - n_mesh * period)
-    pb = rb1 * period
-    length = mesh.table.pair_s[-1]
-    for p in range(int(math.ceil(mesh.contact_ratio)) + 1):
-        tooth = jnp.mod(n_mesh - p, mesh.z1)
-        on = (tooth == jnp.round(mesh.fault_tooth)).astype(d_plus.dtype)
-        s = s_new + p * pb
-        kp = pair_stiffness_at(mesh.table, s, load)
+class MeshConstants(eqx.Module):
+    """A mesh at its (constant) load, in the form the time loop reads it: the
+    stiffness spline and the tooth-pair stiffness interpolated at the load once, the
+    spall profile's centre and half-width, 1/sharpness. Built by `mesh_constants`."""
+
+    coef: Float[Array, "4 angles"]  # k_m spline at the load
+    pair_k: Float[Array, " s"]  # one pair's stiffness at the load, on a uniform path grid
+    path_length: Float[Array, ""]  # length of one pair's path of contact [m]
+    eps: Float[Array, ""]  # 1 / sharpness [m]
+    damping: Float[Array, ""]
+    ste_amplitude: Float[Array, ""]
+    fault_tooth: Float[Array, ""]
+    spall_depth: Float[Array, ""]
+    spall_mid: Float[Array, ""]
+    spall_half: Float[Array, ""]
+    crack_ratio: Float[Array, ""]
+    step: float = eqx.field(static=True)
+    n_angle: int = eqx.field(static=True)
+    z1: int = eqx.field(static=True)
+    rb1: float = eqx.field(static=True)
+    n_pairs: int = eqx.field(static=True)  # tooth pairs that can be in contact at once
+
+
+def mesh_constants(mesh: GearMesh, load) -> MeshConstants:
+    """Precompute ``mesh`` at mesh load ``load`` [N] (constant over a run)."""
+    t = mesh.table
+    return MeshConstants(
+        coef=_at_load(t, t.coef, load),
+        pair_k=_at_load(t, t.pair_k, load),
+        path_length=t.pair_s[-1],
+        eps=1.0 / mesh.sharpness,
+        damping=mesh.damping,
+        ste_amplitude=mesh.ste_amplitude,
+        fault_tooth=jnp.round(mesh.fault_tooth),
+        spall_depth=mesh.spall_depth,
+        spall_mid=0.5 * (mesh.spall_start + mesh.spall_end),
+        spall_half=0.5 * (mesh.spall_end - mesh.spall_start),
+        crack_ratio=mesh.crack_ratio,
+        step=t.step,
+        n_angle=t.n_angle,
+        z1=mesh.z1,
+        rb1=float(mesh.base_radii[0]),
+        n_pairs=int(math.ceil(mesh.contact_ratio)) + 1,
+    )
+
+
+def mesh_force_at(mc: MeshConstants, angle, delta, delta_dot, tooth_faults: bool = True):
+    """Line-of-action mesh force [N] at nominal pinion angle ``angle`` [rad].
+
+    ``tooth_faults=False`` (static) leaves the spall and crack out (the static
+    equilibrium, before any fault is met).
+    """
+    period = 2 * math.pi / mc.z1
+    delta = delta - mc.ste_amplitude * jnp.sin(mc.z1 * angle)  # STE input
+    d_plus = smooth_positive_eps(delta, mc.eps)
+    force = _spline(mc.coef, mc.step, mc.n_angle, angle) * d_plus
+    if tooth_faults:
+        # the faulty pinion tooth: which pair (p = 0, 1, 2 from the newest) carries it
+        n_mesh = jnp.floor(angle / period)
+        p = jnp.arange(mc.n_pairs).astype(d_plus.dtype)
+        s = mc.rb1 * (angle - n_mesh * period) + p * (mc.rb1 * period)
+        on = (jnp.mod(n_mesh - p, mc.z1) == mc.fault_tooth).astype(d_plus.dtype)
+        kp = _uniform_interp(s, mc.path_length, mc.pair_k)
         # gradual spall profile over its fraction of the path of contact
-        mid, half = (
-            0.5 * (mesh.spall_start + mesh.spall_end),
-            0.5 * (mesh.spall_end - mesh.spall_start),
+        spall = profile(s / mc.path_length - mc.spall_mid, mc.spall_half, 0.5)
+        lost = mc.crack_ratio * kp * d_plus + kp * (
+            d_plus - smooth_positive_eps(delta - mc.spall_depth * spall, mc.eps)
         )
-        spall = profile(s / length - mid, half, 0.5)
-        lost = mesh.crack_ratio * kp * d_plus + kp * (
-            d_plus - smooth_positive(delta - mesh.spall_depth * spall, mesh.sharpness)
-        )
-        force = force - on * lost
+        force = force - jnp.sum(on * lost)
     # smooth Heaviside for the damping: d(d_+)/d(delta)
-    eps = 1.0 / mesh.sharpness
-    gate = 0.5 * (1.0 + delta / jnp.sqrt(delta * delta + eps * eps))
-    return force + mesh.damping * delta_dot * gate
+    gate = 0.5 * (1.0 + delta / jnp.sqrt(delta * delta + mc.eps * mc.eps))
+    return force + mc.damping * delta_dot * gate
+
+
+def mesh_force(mesh: GearMesh, angle, delta, delta_dot, load):
+    """Line-of-action mesh force [N] at nominal pinion angle ``angle`` [rad] and mesh
+    load ``load`` [N] (the element law; the time loop uses `mesh_force_at`)."""
+    return mesh_force_at(mesh_constants(mesh, load), angle, delta, delta_dot)

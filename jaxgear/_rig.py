@@ -1,8 +1,8 @@
 """Rig assembly: the DOF table and M, K, C from a rig's components, and its forces.
 
 A `Rig` is an equinox pytree: structure (which components, DOF names, sensor) is
-static, every number is a runtime array. `layout` and `assemble` turn the component
-graph into a DOF table and matrices; `forces` adds the nonlinear bearing contacts.
+static, every number is a runtime array. `dof_table` and `assemble` turn the component
+graph into a DOF table and matrices; ``_model.py`` adds the nonlinear contacts.
 """
 
 from __future__ import annotations
@@ -14,17 +14,21 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._components import Dof, PedestalBlock, PointMass, Spring
-from ._contact import ball_angles, bearing_force
 from ._errors import ParameterError
-from ._faults import contact_loss, validate_fault
+from ._faults import validate_fault
 from ._geometry import check_value, validate_geometry
-from ._kinematics import cage_ratio, spin_ratio
-from ._mesh import GearMesh, mesh_force
-from ._slip import SlipPattern, slip_angles
+from ._mesh import GearMesh
 
 
 def _arr(x):
     return jnp.asarray(x, dtype=float)
+
+
+def _sorted(d: dict) -> dict:
+    """Components by name in sorted order: the canonical order of a rig's DOFs and
+    blocks. JAX flattens dicts in sorted key order, so every tree operation
+    (`with_fault`, `eqx.tree_at`, vmap) gives back this same order."""
+    return dict(sorted(d.items()))
 
 
 class Operating(eqx.Module):
@@ -64,17 +68,18 @@ class Rig(eqx.Module):
     """
 
     name: str = eqx.field(static=True)
-    blocks: dict[str, PedestalBlock]
-    masses: dict[str, PointMass]
-    links: dict[str, Spring]
+    blocks: dict[str, PedestalBlock] = eqx.field(converter=_sorted)
+    masses: dict[str, PointMass] = eqx.field(converter=_sorted)
+    links: dict[str, Spring] = eqx.field(converter=_sorted)
     operating: Operating
     sensor: str = eqx.field(static=True)
-    meshes: dict[str, GearMesh] = eqx.field(default_factory=dict)
+    meshes: dict[str, GearMesh] = eqx.field(default_factory=dict, converter=_sorted)
     torque_dofs: tuple[tuple[str, float], ...] = eqx.field(static=True, default=())
 
 
 def dof_table(rig: Rig) -> list[Dof]:
-    """The rig's DOFs in state order: blocks, then extra masses."""
+    """The rig's DOFs in state order: blocks, then extra masses, each by sorted name
+    (the same before and after any tree operation)."""
     dofs = [d for name, b in rig.blocks.items() for d in b.dofs(name)]
     dofs += [m.dof for m in rig.masses.values()]
     return dofs
@@ -126,45 +131,6 @@ def assemble(rig: Rig) -> LinearSystem:
     for dof, factor in rig.torque_dofs:
         f_static = f_static.at[index[dof]].add(factor * rig.operating.load_torque)
     return LinearSystem(mass=mass, k=k, c=c, f_static=f_static)
-
-
-def bearing_forces(rig: Rig, t, q, slips: dict[str, SlipPattern], index=None):
-    """Nonlinear ball-contact forces on every DOF at time t [N], shape (dof,)."""
-    index = dof_index(rig) if index is None else index
-    f = jnp.zeros_like(q)
-    w0 = 2.0 * jnp.pi * rig.operating.shaft_hz
-    for name, b in rig.blocks.items():
-        g = b.geometry
-        ws = w0 * b.speed_ratio
-        cage = cage_ratio(g) * ws * t + rig.operating.cage_angle0
-        phi, cos_phi, sin_phi = ball_angles(
-            g, cage, slip_angles(slips[name], b.slip_fraction, cage)
-        )
-        loss = contact_loss(b.fault, g, phi, ws * t, spin_ratio(g) * ws * t)
-        isx, isy = index[f"{name}.shaft_x"], index[f"{name}.shaft_y"]
-        ipx, ipy = index[f"{name}.ped_x"], index[f"{name}.ped_y"]
-        dx, dy = q[isx] - q[ipx], q[isy] - q[ipy]
-        fx, fy = bearing_force(g, dx, dy, cos_phi, sin_phi, loss, b.sharpness)
-        f = f.at[ipx].add(fx).at[ipy].add(fy).at[isx].add(-fx).at[isy].add(-fy)
-    return f
-
-
-def mesh_forces(rig: Rig, t, q, v, index=None):
-    """Gear-mesh forces and torques on every DOF at time t, shape (dof,)."""
-    index = dof_index(rig) if index is None else index
-    f = jnp.zeros_like(q)
-    angle = 2.0 * jnp.pi * rig.operating.shaft_hz * t  # nominal pinion angle
-    for m in rig.meshes.values():
-        rb1, rb2 = m.base_radii
-        i1, i2 = index[m.pinion_rot], index[m.gear_rot]
-        y1, y2 = index[m.pinion_y], index[m.gear_y]
-        delta = rb1 * q[i1] - rb2 * q[i2] + q[y1] - q[y2]
-        delta_dot = rb1 * v[i1] - rb2 * v[i2] + v[y1] - v[y2]
-        load = jnp.abs(rig.operating.load_torque) / rb2
-        force = mesh_force(m, angle, delta, delta_dot, load)
-        f = f.at[i1].add(-rb1 * force).at[i2].add(rb2 * force)
-        f = f.at[y1].add(-force).at[y2].add(force)
-    return f
 
 
 def validate_rig(rig: Rig) -> None:

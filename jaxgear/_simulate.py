@@ -20,16 +20,9 @@ import optimistix as optx
 from jaxtyping import Array, Float
 
 from ._errors import ParameterError, SimulationError
-from ._excitation import draw_excitation, excitation_force
-from ._rig import (
-    LinearSystem,
-    Rig,
-    assemble,
-    bearing_forces,
-    dof_index,
-    mesh_forces,
-    validate_rig,
-)
+from ._excitation import draw_excitation
+from ._model import Model, build_model
+from ._rig import Rig, dof_index, validate_rig
 from ._slip import SlipPattern, draw_slip
 from ._solver import RK4
 
@@ -95,82 +88,71 @@ def make_plan(
     return Plan(n_settle, n_sub, n_out, tuple(channels), dt_used), dt_used
 
 
-def vector_field(t, y, args):
-    """Equations of motion M a = F_static - K q - C v + F_bearing(t, q) + F_mesh
-    (+ the random bearing excitation, when ``args`` carries it) (pure)."""
+def vector_field(t, y, model: Model):
+    """Equations of motion M a = F_static - K q - C v - G^T g(t, q, v) (pure):
+    returns (v, a) for the state y = (q, v) at time t [s]."""
     q, v = y
-    rig, slips, lin, index = args[:4]
-    f = lin.f_static - lin.k @ q - lin.c @ v + bearing_forces(rig, t, q, slips, index)
-    if rig.meshes:
-        f = f + mesh_forces(rig, t, q, v, index)
-    if len(args) > 4 and args[4] is not None:
-        fe = excitation_force(args[4], t)
-        for j, name in enumerate(rig.blocks):
-            for a, ax in enumerate("xy"):
-                f = f.at[index[f"{name}.shaft_{ax}"]].add(fe[j, a])
-                f = f.at[index[f"{name}.ped_{ax}"]].add(-fe[j, a])
-    return v, f / lin.mass
+    return v, model.accel(t, q, v)
+
+
+def _stepped_field(tau, y, args):
+    """`vector_field` in step units: tau = t / dt counts integration steps, so time is
+    an integer count (exact in float32 too) and each step has length 1."""
+    model, dt = args
+    q, v = y
+    return dt * v, dt * model.accel(tau * dt, q, v)
 
 
 def draw_slips(rig: Rig, key) -> dict[str, SlipPattern]:
-    """Slip patterns of every bearing from one key."""
+    """Slip patterns of every bearing from one key (blocks in the rig's sorted order)."""
     keys = jax.random.split(key, len(rig.blocks))
     return {
         name: draw_slip(k, b.geometry.n_balls) for (name, b), k in zip(rig.blocks.items(), keys)
     }
 
 
-def static_equilibrium(rig: Rig, slips, lin: LinearSystem | None = None):
-    """Static displacement q with K q - F_bearing(0, q) - F_mesh(0, q) = F_static [m].
+def _newton_tolerances(dtype) -> tuple[float, float]:
+    """(rtol, atol [m]) of the equilibrium's Newton iteration for a float dtype."""
+    eps = float(jnp.finfo(dtype).eps)
+    return max(1e-10, 1e3 * eps), max(1e-16, 1e-6 * eps)
 
-    Faults, bearing and gear, are left out (the state before the first fault is met).
-    Newton's method (optimistix) from the linear solution with the bearings
-    replaced by stiff springs; differentiable by the implicit function theorem.
+
+def equilibrium(model: Model):
+    """Static displacement q with f_static - K q - G^T g(0, q, 0) = 0 [m].
+
+    Faults, bearing and gear, are left out (the state before the first fault is met:
+    a fault in the load zone at t = 0 makes the contact law only C1, and Newton may
+    stall). Newton's method (optimistix) from the linear solution with the contacts
+    replaced by linear springs; differentiable by the implicit function theorem.
+    Tolerances follow the float precision.
 
     Returns:
         (q, ok): equilibrium and a success flag.
     """
-    lin = assemble(rig) if lin is None else lin
-    index = dof_index(rig)
-    # the state before any fault is met: equilibrium of the healthy bearings (a fault
-    # in the load zone at t = 0 makes the contact law only C1, and Newton may stall)
-    rig = eqx.tree_at(
-        lambda r: [b.fault.width for b in r.blocks.values()],
-        rig,
-        [jnp.zeros_like(b.fault.width) for b in rig.blocks.values()],
-    )
-    if rig.meshes:  # likewise the tooth faults (a cracked pair in mesh at t = 0 stalls Newton)
-        teeth = lambda r: [x for m in r.meshes.values() for x in (m.spall_depth, m.crack_ratio)]
-        rig = eqx.tree_at(teeth, rig, [jnp.zeros_like(x) for x in teeth(rig)])
-    k_guess = lin.k
-    for name, b in rig.blocks.items():
-        # linearised contact: about n/2 balls loaded, 1.5 kb d^0.5 at d ~ 2 um
-        kl = 0.75 * b.geometry.n_balls * b.geometry.rows * b.geometry.kb * 2e-6**0.5
-        for ax in ("x", "y"):
-            i, j = index[f"{name}.shaft_{ax}"], index[f"{name}.ped_{ax}"]
-            k_guess = k_guess.at[i, i].add(kl).at[j, j].add(kl)
-            k_guess = k_guess.at[i, j].add(-kl).at[j, i].add(-kl)
-    for m in rig.meshes.values():
-        # linearised mesh at its mean stiffness along delta = rb1 th1 - rb2 th2 + y1 - y2
-        rb1, rb2 = m.base_radii
-        b = jnp.zeros(lin.mass.shape[0])
-        b = b.at[index[m.pinion_rot]].add(rb1).at[index[m.gear_rot]].add(-rb2)
-        b = b.at[index[m.pinion_y]].add(1.0).at[index[m.gear_y]].add(-1.0)
-        k_guess = k_guess + jnp.mean(m.table.coef[:, 3, :]) * jnp.outer(b, b)
-    q0 = jnp.linalg.solve(k_guess, lin.f_static)
-
+    g = model.incidence
+    k_guess = -model.neg_k + g.T @ (model.k_contact[:, None] * g)
+    q0 = jnp.linalg.solve(k_guess, model.f_static)
     scale = 1.0 / jnp.diag(k_guess)
+    zero = jnp.zeros_like(q0)
 
-    def residual(q, _):
-        f = lin.f_static - lin.k @ q + bearing_forces(rig, 0.0, q, slips, index)
-        if rig.meshes:
-            f = f + mesh_forces(rig, 0.0, q, jnp.zeros_like(q), index)
-        return f * scale  # force / stiffness: metres, comparable across DOFs
+    def residual(q, _):  # force / stiffness: metres, comparable across DOFs
+        return model.forces(0.0, q, zero, faults=False) * scale
 
+    rtol, atol = _newton_tolerances(q0.dtype)
     sol = optx.root_find(
-        residual, optx.Newton(rtol=1e-10, atol=1e-16), q0, max_steps=60, throw=False
+        residual, optx.Newton(rtol=rtol, atol=atol), q0, max_steps=60, throw=False
     )
     return sol.value, sol.result == optx.RESULTS.successful
+
+
+def static_equilibrium(rig: Rig, slips=None):
+    """Static displacement of ``rig`` [m] and a success flag (see `equilibrium`).
+
+    ``slips`` (`draw_slips`) default to those of key 0; they move the balls only
+    slightly, so the equilibrium barely depends on them.
+    """
+    slips = draw_slips(rig, jax.random.key(0)) if slips is None else slips
+    return equilibrium(build_model(rig, slips))
 
 
 def _lowpass_taps(n_sub: int) -> np.ndarray:
@@ -207,10 +189,8 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
         (accel, ok): accelerations [m/s^2], shape (n_out, channels), and a flag that
         is False if equilibrium or the solve failed or produced non-finite values.
     """
-    lin = assemble(rig)
     slips = draw_slips(rig, slip_key)
     index = dof_index(rig)
-    q0, eq_ok = static_equilibrium(rig, slips, lin)
     sel = np.array([index[c] for c in plan.channels])
     op = rig.operating
     if op.force_band > 0 and plan.dt <= 0:
@@ -222,32 +202,23 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
         plan.dt * (plan.n_steps + 1),
         len(rig.blocks),
     )
-    args = (rig, slips, lin, index, exc)
-    contact_dofs = {
-        index[f"{name}.{part}_{ax}"]
-        for name in rig.blocks
-        for part in ("shaft", "ped")
-        for ax in "xy"
-    }
+    model = build_model(rig, slips, exc)
+    q0, eq_ok = equilibrium(model)
+    dt = jnp.asarray(dt, dtype=q0.dtype)
 
-    def save(t, y, args):
-        if contact_dofs.isdisjoint(sel.tolist()):
-            # only springs act on these DOFs: skip the bearing contacts
-            q, v = y
-            f = lin.f_static[sel] - lin.k[sel] @ q - lin.c[sel] @ v
-            return f / lin.mass[sel]
-        return vector_field(t, y, args)[1][sel]
+    def save(tau, y, args):
+        q, v = y
+        return args[0].accel_of(tau * args[1], q, v, sel)
 
-    ts = dt * jnp.arange(plan.n_steps + 1, dtype=float)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field),
+        diffrax.ODETerm(_stepped_field),
         RK4(),
-        t0=ts[0],
-        t1=ts[-1],
-        dt0=None,
+        t0=0.0,
+        t1=float(plan.n_steps),
+        dt0=1.0,
         y0=(q0, jnp.zeros_like(q0)),
-        args=args,
-        stepsize_controller=diffrax.StepTo(ts=ts),
+        args=(model, dt),
+        stepsize_controller=diffrax.ConstantStepSize(),
         saveat=diffrax.SaveAt(steps=True, fn=save),
         max_steps=plan.n_steps,
         throw=False,
@@ -345,7 +316,7 @@ def simulate(
         "fs": fs,
         "dt": dt_used,
         "settle": plan.n_settle * dt_used,
-        "solver": "RK4 fixed step (diffrax custom solver)",
+        "solver": "RK4 fixed step (diffrax custom solver, time in integer steps)",
         "sensor": rig.sensor,
     }
     return Signal(
@@ -359,7 +330,7 @@ def simulate(
 def load_zone_angle(rig: Rig, block: str) -> float:
     """Direction [rad] of a bearing's static shaft-to-housing displacement: the centre
     of its load zone, where an outer-race fault is met by the most heavily loaded balls."""
-    q, _ = static_equilibrium(rig, draw_slips(rig, jax.random.key(0)))
+    q, _ = static_equilibrium(rig)
     index = dof_index(rig)
     dx = q[index[f"{block}.shaft_x"]] - q[index[f"{block}.ped_x"]]
     dy = q[index[f"{block}.shaft_y"]] - q[index[f"{block}.ped_y"]]

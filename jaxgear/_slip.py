@@ -33,21 +33,36 @@ def draw_slip(key, n_balls: int) -> SlipPattern:
     return SlipPattern(knots=jax.random.uniform(key, (N_KNOTS, n_balls)) - 0.5)
 
 
+def padded_knots(pattern: SlipPattern) -> Float[Array, "knots+3 balls"]:
+    """The periodic knot sequence with one knot before and two after, so that the
+    four knots around any interval are one contiguous slice (made once per run)."""
+    k = pattern.knots
+    return jnp.concatenate([k[-1:], k, k[:2]])
+
+
+def slip_from_padded(padded, scale, cage_angle) -> Float[Array, " balls"]:
+    """Slip of each ball [rad] at cage angle ``cage_angle`` from `padded_knots`.
+
+    Args:
+        scale: phi_slip of eq (4) in radians, fraction * 2 pi / n_balls.
+    """
+    n_knots = padded.shape[0] - 3
+    u = cage_angle * (KNOTS_PER_REV / (2.0 * jnp.pi))
+    k = jnp.floor(u)
+    s = u - k  # position between knots, in [0, 1)
+    k = jnp.mod(k.astype(int), n_knots)
+    p = jax.lax.dynamic_slice_in_dim(padded, k, 4)  # knots k-1 .. k+2
+    return scale * catmull_rom(p[0], p[1], p[2], p[3], s)
+
+
 def slip_angles(pattern: SlipPattern, fraction, cage_angle) -> Float[Array, " balls"]:
     """Slip of each ball [rad] at cage angle ``cage_angle`` [rad].
 
     Args:
         fraction: phi_slip of eq (4) as a fraction of the ball spacing (1-2 % [A]).
     """
-    n_knots, n = pattern.knots.shape
-    u = cage_angle * (KNOTS_PER_REV / (2.0 * jnp.pi))
-    k = jnp.floor(u)
-    s = u - k  # position between knots, in [0, 1)
-    k = jnp.mod(k.astype(int), n_knots)
-    # knots k-1 .. k+2 from the periodic sequence, as one contiguous slice
-    padded = jnp.concatenate([pattern.knots[-1:], pattern.knots, pattern.knots[:2]])
-    p = jax.lax.dynamic_slice_in_dim(padded, k, 4)
-    return fraction * (2.0 * jnp.pi / n) * catmull_rom(p[0], p[1], p[2], p[3], s)
+    n = pattern.knots.shape[1]
+    return slip_from_padded(padded_knots(pattern), fraction * (2.0 * jnp.pi / n), cage_angle)
 
 
 def catmull_rom(p0, p1, p2, p3, s):

@@ -10,7 +10,8 @@ import scipy.optimize
 
 import jaxgear as jg
 from jaxgear._contact import ball_angles, contact_loads
-from jaxgear._rig import Operating, Rig, bearing_forces
+from jaxgear._model import build_model
+from jaxgear._rig import Operating, Rig
 from jaxgear._simulate import draw_slips
 
 
@@ -115,5 +116,5 @@ def test_bearing_force_balances_load_at_equilibrium():
     rig = _single_bearing_rig(0.0, 500.0)
     slips = draw_slips(rig, jax.random.key(0))
     q, _ = jg.static_equilibrium(rig, slips)
-    f = bearing_forces(rig, 0.0, q, slips)
+    f = build_model(rig, slips).nonlinear_forces(0.0, q, jnp.zeros_like(q))
     assert float(-f[1]) == pytest.approx(-500.0, rel=1e-6)  # force on the shaft node

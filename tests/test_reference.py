@@ -18,8 +18,8 @@ import pytest
 
 import jaxgear as jg
 from jaxgear._excitation import draw_excitation
+from jaxgear._model import build_model
 from jaxgear._reference import reference_equilibrium, reference_model, reference_solve
-from jaxgear._rig import assemble, dof_index
 from jaxgear._simulate import draw_slips, static_equilibrium, vector_field
 
 RTOL = 1e-9
@@ -30,8 +30,8 @@ W = jg.DEFAULT_FAULT_WIDTH
 @eqx.filter_jit
 def jax_accel(rig, slips, exc, t, q, v):
     """The library's accelerations at a batch of states (one compile per structure)."""
-    args = (rig, slips, assemble(rig), dof_index(rig), exc)
-    return jax.vmap(lambda t, q, v: vector_field(t, (q, v), args)[1])(t, q, v)
+    model = build_model(rig, slips, exc)
+    return jax.vmap(lambda t, q, v: vector_field(t, (q, v), model)[1])(t, q, v)
 
 
 # one compiled program per rig structure instead of many op-by-op compilations

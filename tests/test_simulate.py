@@ -15,7 +15,8 @@ import pytest
 import scipy.integrate
 
 import jaxgear as jg
-from jaxgear._rig import assemble, dof_index
+from jaxgear._model import build_model
+from jaxgear._rig import dof_index
 from jaxgear._simulate import (
     draw_slips,
     make_plan,
@@ -184,11 +185,11 @@ def test_rk4_matches_scipy_reference_integrator():
     plan, dt = make_plan(0.002, 1 / dt, dt=dt, settle=0.0, channels=("de.res_y",))
     assert plan.n_sub == 1
     ours = np.asarray(run(rig, jax.random.key(0), jnp.asarray(dt), plan)[0][:, 0])
-    lin, slips, index = assemble(rig), draw_slips(rig, jax.random.key(0)), dof_index(rig)
-    q0, _ = static_equilibrium(rig, slips, lin)
+    slips, index = draw_slips(rig, jax.random.key(0)), dof_index(rig)
+    q0, _ = static_equilibrium(rig, slips)
     n = q0.shape[0]
-    args = (rig, slips, lin, index)
-    vf = jax.jit(lambda t, y: jnp.concatenate(vector_field(t, (y[:n], y[n:]), args)))
+    model = build_model(rig, slips)
+    vf = jax.jit(lambda t, y: jnp.concatenate(vector_field(t, (y[:n], y[n:]), model)))
     y0 = np.concatenate([np.asarray(q0), np.zeros(n)])
     t_out = dt * np.arange(plan.n_settle, plan.n_settle + plan.n_out)
     sol = scipy.integrate.solve_ivp(

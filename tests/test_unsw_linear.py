@@ -10,7 +10,8 @@ import pytest
 import scipy.linalg
 
 import jaxgear as jg
-from jaxgear._rig import assemble, bearing_forces, dof_index, mesh_forces
+from jaxgear._model import build_model
+from jaxgear._rig import assemble
 from jaxgear._simulate import draw_slips, static_equilibrium, vector_field
 from jaxgear._solver import RK4
 from jaxgear.cli import main
@@ -42,23 +43,18 @@ def _frozen_undamped():
 @pytest.fixture(scope="module")
 def linear():
     rig = _frozen_undamped()
-    slips, lin, index = draw_slips(rig, jax.random.key(0)), assemble(rig), dof_index(rig)
-    q0, ok = static_equilibrium(rig, slips, lin)
+    slips, lin = draw_slips(rig, jax.random.key(0)), assemble(rig)
+    q0, ok = static_equilibrium(rig, slips)
     assert bool(ok)
+    model = build_model(rig, slips)
 
     def force(q):
-        zero = jnp.zeros_like(q)
-        return (
-            lin.f_static
-            - lin.k @ q
-            + bearing_forces(rig, 0.0, q, slips, index)
-            + mesh_forces(rig, 0.0, q, zero, index)
-        )
+        return model.forces(0.0, q, jnp.zeros_like(q))
 
     k_tot = -np.asarray(jax.jacfwd(force)(q0))
     assert np.allclose(k_tot, k_tot.T, rtol=1e-6, atol=1e-6 * np.abs(k_tot).max())
     w2, modes = scipy.linalg.eigh(0.5 * (k_tot + k_tot.T), np.diag(np.asarray(lin.mass)))
-    args = (rig, slips, lin, index)
+    args = (model, lin)
     return rig, args, q0, np.sqrt(np.maximum(w2, 0)) / (2 * np.pi), modes, force
 
 
@@ -71,7 +67,7 @@ def _integrate(args, y0, dt, n_steps, fn):
         t1=ts[-1],
         dt0=None,
         y0=y0,
-        args=args,
+        args=args[0],
         stepsize_controller=diffrax.StepTo(ts=ts),
         saveat=diffrax.SaveAt(steps=True, fn=fn),
         max_steps=n_steps,
@@ -81,7 +77,7 @@ def _integrate(args, y0, dt, n_steps, fn):
 
 def test_free_response_frequencies_equal_eigenfrequencies(linear):
     rig, args, q0, freqs, modes, _ = linear
-    mass = np.asarray(args[2].mass)
+    mass = np.asarray(args[1].mass)
     picks = [int(np.argmin(np.abs(freqs - f))) for f in (700.0, 3000.0, 15000.0)]
     dt, n = 2e-6, 60000  # 0.12 s
     run = jax.jit(
@@ -101,7 +97,7 @@ def test_free_response_frequencies_equal_eigenfrequencies(linear):
 
 def _energy_drift(linear, dt, n):
     rig, args, q0, freqs, modes, force = linear
-    mass = args[2].mass
+    mass = args[1].mass
     x, w = np.polynomial.legendre.leggauss(24)
     s, w = jnp.asarray(0.5 * (x + 1)), jnp.asarray(0.5 * w)
 
