@@ -40,6 +40,8 @@ from ._kurtogram import kurtogram as kurtogram
 from ._kurtogram import spectral_kurtosis as spectral_kurtosis
 from ._loaders import Recording as Recording
 from ._loaders import load as load_recording
+from ._model import Model as Model
+from ._model import build_model as build_model
 from ._params import get_path as get_path
 from ._params import set_path as set_path
 from ._params import to_toml as to_toml
@@ -51,10 +53,16 @@ from ._rig import dof_table as dof_table
 from ._rigs import DEFAULT_FAULT_WIDTH as DEFAULT_FAULT_WIDTH
 from ._rigs import rig as rig
 from ._simulate import DEFAULT_DT as DEFAULT_DT
+from ._simulate import Plan as Plan
 from ._simulate import Signal as Signal
+from ._simulate import draw_slips as draw_slips
+from ._simulate import equilibrium as equilibrium
 from ._simulate import load_zone_angle as load_zone_angle
+from ._simulate import make_plan as make_plan
 from ._simulate import simulate as simulate
 from ._simulate import static_equilibrium as static_equilibrium
+from ._simulate import trajectory as trajectory
+from ._simulate import vector_field as vector_field
 from ._spectra import bandpass as bandpass
 from ._spectra import line_db as line_db
 from ._spectra import squared_envelope_spectrum as squared_envelope_spectrum

@@ -14,6 +14,7 @@ import tomllib
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ._errors import ParameterError
@@ -155,6 +156,13 @@ def get_path(tree, path: str):
 
 
 def _coerce(path: str, old, value):
+    if isinstance(old, jax.Array) and isinstance(value, jax.Array):
+        # a JAX value (a tracer under jit/vmap/grad included): shape-checked, kept traced
+        if value.ndim > old.ndim:
+            raise ParameterError(
+                f"{path}: expected shape {tuple(old.shape)}, got {tuple(value.shape)}"
+            )
+        return jnp.broadcast_to(value.astype(old.dtype), old.shape)
     if isinstance(old, jax.Array):
         try:
             new = np.asarray(value, dtype=old.dtype)

@@ -141,6 +141,9 @@ def validate_rig(rig: Rig) -> None:
     if rig.sensor not in names:
         raise ParameterError(f"sensor {rig.sensor!r} is not a DOF of rig {rig.name!r}")
     check_value("operating.shaft_hz", rig.operating.shaft_hz, positive=True)
+    if rig.meshes:  # unloaded, the gears' relative rotation is indeterminate
+        check_value("operating.load_torque (a geared rig needs a load)",
+                    jnp.abs(rig.operating.load_torque), positive=True)
     check_value("operating.gravity", rig.operating.gravity)
     check_value("operating.force_psd", rig.operating.force_psd, nonneg=True)
     band = rig.operating.force_band

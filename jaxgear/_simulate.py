@@ -112,9 +112,17 @@ def draw_slips(rig: Rig, key) -> dict[str, SlipPattern]:
 
 
 def _newton_tolerances(dtype) -> tuple[float, float]:
-    """(rtol, atol [m]) of the equilibrium's Newton iteration for a float dtype."""
-    eps = float(jnp.finfo(dtype).eps)
-    return max(1e-10, 1e3 * eps), max(1e-16, 1e-6 * eps)
+    """(rtol, atol [m or rad]) of the equilibrium's Newton iteration for a float dtype.
+
+    The absolute tolerance must sit above the rounding noise of a Newton step, which
+    the Jacobian's conditioning amplifies: on the UNSW rig a converged step still moves
+    zero-displacement DOFs by ~1e-15 m in float64. An atol of 1e-16 m (used before)
+    never terminated at some loads (241 N m), so the solve reported failure after 60
+    steps although it had converged in 4. 1e-12 m is 1e-6 of a bearing's static
+    deflection; float32 scales both by sqrt(eps32 / eps64).
+    """
+    f = (float(jnp.finfo(dtype).eps) / float(jnp.finfo(jnp.float64).eps)) ** 0.5
+    return 1e-10 * f, 1e-12 * f
 
 
 def equilibrium(model: Model):
