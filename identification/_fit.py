@@ -708,7 +708,22 @@ def _run(
         # optimistix's Cauchy test on the step (|dtheta| < atol + rtol |theta|) and on
         # the objective; theta ~ 0 here, so atol = xtol
         solver = cls(rtol=c.ftol, atol=c.xtol)
-        th, n_steps, ok = _optx_solve(problem, theta, fixed, solver, steps)
+        try:
+            th, n_steps, ok = _optx_solve(problem, theta, fixed, solver, steps)
+            th, n_steps, ok = jax.block_until_ready(th), int(n_steps), bool(ok)
+        except (eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError) as e:
+            first = str(e).strip().splitlines()
+            why = next((ln for ln in first if "non-finite" in ln or "Error" in ln), first[0])
+            return dict(
+                theta=theta,
+                converged=False,
+                reason=f"optimistix {cls.__name__} failed: {why.strip()}",
+                steps=0,
+                evaluations=0,
+                history=[],
+                criteria=dict(c.values),
+                objective=None,
+            )
         theta = space.clip(th)
         r, jac, okj = _residuals_and_jacobian(problem, theta, fixed)
         r, jac = np.asarray(r), np.asarray(jac)

@@ -1,4 +1,5 @@
-"""Parameter identification: losses, gradients, synthetic recovery, checkpoints, errors.
+"""Parameter identification: losses, gradients, synthetic recovery, checkpoints, errors,
+convergence reporting, the status rules, restarts and `jaxgear fit`'s option checks.
 
 Oracles: central finite differences for the gradients; known parameters for the
 recovery (the "measured" signal is simulated from them with other slip and noise
