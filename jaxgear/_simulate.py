@@ -114,15 +114,17 @@ def draw_slips(rig: Rig, key) -> dict[str, SlipPattern]:
 def _newton_tolerances(dtype) -> tuple[float, float]:
     """(rtol, atol [m or rad]) of the equilibrium's Newton iteration for a float dtype.
 
-    The absolute tolerance must sit above the rounding noise of a Newton step, which
-    the Jacobian's conditioning amplifies: on the UNSW rig a converged step still moves
-    zero-displacement DOFs by ~1e-15 m in float64. An atol of 1e-16 m (used before)
-    never terminated at some loads (241 N m), so the solve reported failure after 60
-    steps although it had converged in 4. 1e-12 m is 1e-6 of a bearing's static
-    deflection; float32 scales both by sqrt(eps32 / eps64).
+    The tolerances must sit above the rounding noise of a Newton step, which the
+    Jacobian's conditioning amplifies. On the UNSW rig a converged float64 step still
+    moves zero-displacement DOFs by ~1e-15 m: an atol of 1e-16 m (used before) never
+    terminated at some loads (241 N m), and the solve reported failure after 60 steps
+    although it had converged in 4. 1e-12 m is 1e-6 of a bearing's static deflection.
+    In float32 the steps stall at ~1e-6 (relative to the torsional wind-up) and the
+    scaled residual at ~3e-8 m, so the float32 tolerances are set above those.
     """
-    f = (float(jnp.finfo(dtype).eps) / float(jnp.finfo(jnp.float64).eps)) ** 0.5
-    return 1e-10 * f, 1e-12 * f
+    if jnp.dtype(dtype) == jnp.float64:
+        return 1e-10, 1e-12
+    return 1e-4, 1e-7
 
 
 def equilibrium(model: Model):
@@ -239,6 +241,25 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
     return out, ok
 
 
+#: Float precisions `simulate` offers, by name.
+PRECISIONS = {"float64": jnp.float64, "float32": jnp.float32}
+
+
+def cast_rig(rig: Rig, dtype) -> Rig:
+    """``rig`` with every floating-point parameter cast to ``dtype`` (and integers to
+    int32 with float32, as JAX without x64 has them)."""
+    int_dtype = jnp.int64 if jnp.dtype(dtype) == jnp.float64 else jnp.int32
+
+    def cast(x):
+        if isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jnp.floating):
+            return x.astype(dtype)
+        if isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jnp.integer):
+            return x.astype(int_dtype)
+        return x
+
+    return jax.tree.map(cast, rig)
+
+
 #: ``trajectory`` compiled once per (rig structure, plan); values never retrace.
 run = eqx.filter_jit(trajectory)
 
@@ -275,6 +296,7 @@ def simulate(
     noise_std: float = 0.0,
     noise_seed: int | None = None,
     channels: tuple[str, ...] = (),
+    precision: str = "float64",
 ) -> Signal:
     """Simulate a rig and return the sensor acceleration.
 
@@ -290,11 +312,18 @@ def simulate(
         noise_std: standard deviation of added white measurement noise [m/s^2].
         noise_seed: seed of the noise (default: ``seed + 1``).
         channels: extra DOFs whose acceleration is returned in ``Signal.channels``.
+        precision: ``"float64"`` (default, validated against the NumPy reference) or
+            ``"float32"`` (about 2x faster on a GPU; its PSD and fault-line error
+            against float64 is measured by ``benchmarks/perf_precision.py``). Runs
+            inside ``jax.enable_x64`` of that precision; JAX's global setting is left
+            alone.
 
     Raises:
         ParameterError: bad input (named).
         SimulationError: the solve failed or gave non-finite values.
     """
+    if precision not in PRECISIONS:
+        raise ParameterError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     validate_rig(rig)
     index = dof_index(rig)
     for c in channels:
@@ -304,8 +333,10 @@ def simulate(
         raise ParameterError(f"noise_std must be >= 0, got {noise_std!r}")
     chans = (rig.sensor,) + tuple(c for c in channels if c != rig.sensor)
     plan, dt_used = make_plan(duration, fs, dt=dt, settle=settle, channels=chans)
-    acc, ok = run(rig, jax.random.key(seed), jnp.asarray(dt_used), plan)
-    acc = np.asarray(acc)
+    with jax.enable_x64(precision == "float64"):
+        r = cast_rig(rig, PRECISIONS[precision])
+        acc, ok = run(r, jax.random.key(seed), jnp.asarray(dt_used, PRECISIONS[precision]), plan)
+        acc = np.asarray(acc, dtype=np.float64)
     if not bool(ok):
         raise SimulationError(
             "simulation failed or produced non-finite values: the step "
@@ -326,6 +357,7 @@ def simulate(
         "settle": plan.n_settle * dt_used,
         "solver": "RK4 fixed step (diffrax custom solver, time in integer steps)",
         "sensor": rig.sensor,
+        "precision": precision,
     }
     return Signal(
         accel=acc[:, 0],

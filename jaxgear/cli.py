@@ -68,6 +68,12 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--shaft-hz", type=float, default=None, help="shaft speed [Hz]")
     s.add_argument("--seed", type=int, default=0, help="slip seed (0); noise uses seed+1")
     s.add_argument("--noise", type=float, default=0.0, help="white noise std [m/s^2] (0)")
+    s.add_argument(
+        "--precision",
+        default="float64",
+        choices=["float64", "float32"],
+        help="float precision of the solve (float64, validated; float32 is faster)",
+    )
     s.add_argument("--out", default="jaxgear_signal.npz", help="output .npz (jaxgear_signal.npz)")
     s.add_argument(
         "--plot", default=None, help="figure path (default: --out with .png); 'none' for no figure"
@@ -209,7 +215,15 @@ def _simulate(a) -> None:
             "jaxgear.recommended_xla_flags()"
         )
     t0 = time.perf_counter()
-    sig = jg.simulate(rig, duration=a.duration, fs=a.fs, seed=a.seed, noise_std=a.noise, **kw)
+    sig = jg.simulate(
+        rig,
+        duration=a.duration,
+        fs=a.fs,
+        seed=a.seed,
+        noise_std=a.noise,
+        precision=a.precision,
+        **kw,
+    )
     _say(f"jaxgear: done in {time.perf_counter() - t0:.1f} s (compile + run)")
     geometry = rig.blocks[block].geometry
     speed = float(rig.operating.shaft_hz * rig.blocks[block].speed_ratio)
