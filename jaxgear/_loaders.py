@@ -91,9 +91,22 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
     record = re.fullmatch(r"X(\d+)_.*", hit[0]).group(1).lstrip("0")
     rpm_key = next((k for k in keys if k.endswith("RPM")), None)
     rpm = float(np.ravel(m[rpm_key])[0]) if rpm_key else None
+    notes = []
+    named = re.search(r"_(\d+)\.mat$", path.name)  # the archive's names end in _<record>
+    if named and named.group(1).lstrip("0") != record:
+        notes.append(
+            f"read variable {hit[0]}: its record number {record} is not the file name's "
+            f"{named.group(1)} (as in the CWRU archive); the signal is {hit[0]}"
+        )
+        record = named.group(1).lstrip("0")
+    if rpm is None:
+        notes.append("the file has no RPM variable: no shaft speed stated")
     # the CWRU archive's 12k_/48k_ names state the rate; record 97 is known to be 48 kHz
     tag = re.match(r"(12|48)k_", path.name)
     meta = {"format": "cwru", "file": path.name, "record": record, "channel": channel}
+    meta["variable"] = hit[0]
+    if notes:
+        meta["notes"] = notes
     if tag:
         meta.update(stated_fs=float(tag.group(1)) * 1000.0, fs_source="name")
     elif record in CWRU_RATES:
