@@ -174,8 +174,8 @@ def default(a):
             "status_reason": r.get("status_reason", ""),
         }
         if r["status"] == "identified":
-            row["within_2_std"] = row["error_in_std"] <= 2
-            row["within_tolerance"] = abs(err) < tol[r["kind"]]
+            row["within_2_std"] = bool(row["error_in_std"] <= 2)
+            row["within_tolerance"] = bool(abs(err) < tol[r["kind"]])
             ok = ok and row["within_2_std"] and row["within_tolerance"]
         rows[p] = row
     ident = {p for p, r in rows.items() if r["status"] == "identified"}
@@ -193,6 +193,8 @@ def default(a):
             "measurement_noise": 0.0,
         },
         "exit_code": rc,
+        "stderr_note": "the CLI's persistent compilation cache may hold programs of an "
+        "earlier run of this case",
         "measured_simulation_s": round(sim_s, 1),
         "fit_wall_s": round(fit_s, 1),
         "method": rep.get("method"),
@@ -203,9 +205,9 @@ def default(a):
         "initial_loss": rep.get("initial_loss"),
         "final_loss": rep.get("final_loss"),
         "targets": {
-            "converged_within_5_min": bool(rep.get("converged")) and fit_s <= 300,
+            "converged_within_5_min": bool(rep.get("converged")) and bool(fit_s <= 300),
             "identified_within_2_std_and_tolerance": ok,
-            "de_res_k_res_c_ped_ky_identified": need <= ident,
+            "de_res_k_res_c_ped_ky_identified": bool(need <= ident),
         },
         "params": rows,
     }

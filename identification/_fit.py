@@ -71,7 +71,7 @@ DEFAULT_METHOD = METHODS[0]
 #: step, largest step [log units], scaled gradient.
 CONVERGENCE = {"ftol": 1e-4, "xtol": 1e-3, "gtol": 1e-3}
 #: Restarts must agree with the fit within this many reported std for 'identified'.
-AGREE_STD = 1.0
+AGREE_STD = 2.0
 #: Restarts start from the fit's start times a log-uniform factor in this range.
 RESTART_FACTORS = (0.7, 1.4)
 
@@ -399,6 +399,7 @@ def fit(
     xtol: float = CONVERGENCE["xtol"],
     gtol: float = CONVERGENCE["gtol"],
     restarts: int = 0,
+    restart_fresh_seeds: bool = True,
     dt: float = DEFAULT_DT,
     settle: float = DEFAULT_SETTLE,
     checkpoint: str | os.PathLike | None = None,
@@ -439,8 +440,11 @@ def fit(
             a relative ``tol`` for ``patience`` steps (reported as not converged).
         ftol, xtol, gtol: the convergence tests (module docstring).
         restarts: refit from this many further starts (the start times random
-            factors in `RESTART_FACTORS`, same objective and prior); 'identified'
-            then needs every restart to converge and agree within `AGREE_STD` std.
+            factors in `RESTART_FACTORS`, same prior); 'identified' then needs every
+            restart to converge and end within `AGREE_STD` reported std of the fit.
+        restart_fresh_seeds: each restart also draws other slip seeds (default), so
+            the agreement tests the reported std against the seed-to-seed scatter of
+            the estimate too; False: the same objective (tests the optimiser only).
         dt, settle: integration step and settling time [s] of the simulations.
         checkpoint: file (.npz) to save the fit's state to every
             ``checkpoint_every`` steps (lm, lbfgs, adam); with ``resume``, a fit
@@ -571,8 +575,9 @@ def fit(
     if restarts:
         rng = np.random.default_rng([seed, 7919])
         lo, hi = (math.log(f) for f in RESTART_FACTORS)
-        for _ in range(restarts):
+        for k in range(restarts):
             th_k = space.clip(theta0 + jnp.asarray(rng.uniform(lo, hi, n)))
+            keys_k = _keys(seed, 100_000 + k, seeds) if restart_fresh_seeds else fixed
             rk = _run(
                 problem,
                 th_k,
@@ -581,9 +586,9 @@ def fit(
                 checkpoint=None,
                 checkpoint_every=checkpoint_every,
                 resume=False,
-                **run_kw,
+                **{**run_kw, "fixed": keys_k},
             )
-            fk = float(_loss(problem, rk["theta"], fixed)[0])
+            fk = float(_loss(problem, rk["theta"], keys_k)[0])
             runs.append(
                 {
                     "start": space.values(th_k),
@@ -608,11 +613,12 @@ def fit(
                 if not ru["converged"]:
                     why.append(f"restart {k + 1} did not converge")
                 elif dev[k, i] > AGREE_STD * rel_std[i]:
+                    other = " (other start and slip seeds)" if restart_fresh_seeds else ""
                     why.append(
-                        f"restart {k + 1} ended {100 * dev[k, i]:.3g} % away, more than "
-                        f"{AGREE_STD:g} std ({100 * rel_std[i]:.3g} %)"
+                        f"restart {k + 1}{other} ended {100 * dev[k, i]:.3g} % away, more "
+                        f"than {AGREE_STD:g} std ({100 * AGREE_STD * rel_std[i]:.3g} %)"
                     )
-                elif ru["objective"] < best * (1 - 10 * ftol) and ru["objective"] < best - 1e-12:
+                elif not restart_fresh_seeds and ru["objective"] < best * (1 - 10 * ftol):
                     why.append(f"restart {k + 1} found a lower loss: the fit is a local minimum")
             if why:
                 status[i] = "weak"

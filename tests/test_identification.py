@@ -359,8 +359,9 @@ def test_fit_cut_off_by_max_steps_is_not_converged(small_case):
 
 
 def test_restarts_agree_and_show_the_spread(small_case):
+    """Same seeds: the restarts find the same optimum (the optimiser is tested)."""
     rig, target, true, kw = small_case
-    res = idf.fit(rig, target, restarts=2, progress=False, **kw)
+    res = idf.fit(rig, target, restarts=2, restart_fresh_seeds=False, progress=False, **kw)
     assert res.converged and len(res.restarts) == 2
     assert all(r["converged"] for r in res.restarts)
     assert res.spread.shape == (3,) and np.all(res.spread < 0.01)
@@ -369,6 +370,19 @@ def test_restarts_agree_and_show_the_spread(small_case):
     p = rep["params"]["blocks.de.res_k"]
     assert len(p["restart_fitted"]) == 2 and p["spread"] == pytest.approx(res.spread[0])
     assert len(rep["restarts"]) == 2 and rep["restarts"][0]["converged"] is True
+
+
+def test_restarts_with_fresh_seeds_apply_the_agreement_rule(small_case):
+    """Other slip seeds too (the default): an identified parameter is one whose
+    restart ended within AGREE_STD reported std; any other was downgraded, saying why."""
+    rig, target, true, kw = small_case
+    res = idf.fit(rig, target, restarts=1, progress=False, **kw)
+    assert res.converged and res.restarts[0]["converged"]
+    for i, s in enumerate(res.status):
+        if s == "identified":
+            assert res.spread[i] <= _fit.AGREE_STD * res.rel_std[i]
+        elif res.rel_std[i] < _fit.IDENTIFIED_STD:
+            assert "other start and slip seeds" in res.status_reason[i]
 
 
 def test_restart_disagreement_or_failure_downgrades_identified(small_case, monkeypatch):
