@@ -250,6 +250,7 @@ def test_nan_guard_rejects_steps_and_shrinks_the_rate(cwru_case, monkeypatch, ca
         target,
         space=space,
         start=start,
+        method="adam",
         steps=50,
         duration=DUR,
         dt=DT,
