@@ -2,6 +2,8 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
+from ._batch import simulate_batch as simulate_batch
+from ._batch import stack_rigs as stack_rigs
 from ._components import Dof as Dof
 from ._components import PedestalBlock as PedestalBlock
 from ._components import PointMass as PointMass

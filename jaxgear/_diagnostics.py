@@ -39,11 +39,17 @@ VERDICT_DB = 10.0
 TOP_BANDS = 3
 ROUTES = ("raw", "cpw", "drs")
 DEFAULT_ROUTES = ("raw", "drs")
+#: The DRS route is skipped when the random part holds less than this fraction of the
+#: record's variance: a noise-free simulated gearbox keeps ~3e-6 of it (its DRS band
+#: choice is then residue and gave a false outer-race verdict); the 15 shared CWRU
+#: records keep 0.07-0.78.
+DRS_MIN_FRACTION = 0.01
 CLEAR_DB = 15.0
 MIN_MARGIN_DB = 2.0  # a lead under this is a guess between families: verdict none
 CLEAR_MARGIN_DB = 5.0
 LINE_TOL = 0.006  # relative search half-width of a line: recordings drift (MFPT: -0.46 %)
 SHAFT_GUARD = 0.004  # relative half-width about shaft harmonics left out of a fault line's search
+SHAFT_LINE_RATIO = 2.0  # a shaft harmonic guards its bins if it stands 6 dB above the median
 BALL_TOL = (0.015, 0.006)  # ball and cage lines: below, by the rolling elements' slip
 FAMILIES = {"outer": "bpfo", "inner": "bpfi", "ball": "2xbsf"}
 MIN_DURATION = 0.5  # s: SES bins of 2 Hz or finer, so each line's +-10 Hz has >= 7 bins
@@ -163,18 +169,26 @@ def _line(f, s, hz, shaft, tol, *, avoid_shaft=True):
     lo = max(1, min(k0 - 1, int(np.floor(hz * (1 - tol[0]) / df))))
     hi = min(len(s) - 1, max(k0 + 1, int(np.ceil(hz * (1 + tol[1]) / df))))
     k = np.arange(lo, hi + 1)
-    if avoid_shaft:
-        order = k * df / shaft
-        near = np.abs(order - np.round(order)) * shaft <= np.maximum(2 * df, SHAFT_GUARD * k * df)
-        k = k[~near | (np.round(order) == 0)]
     half = max(10.0, 0.5 * hz)
     win = (np.abs(f - hz) <= half) & ((np.arange(len(s)) < lo) | (np.arange(len(s)) > hi))
     win[0] = False
-    if k.size == 0 or not win.any():
+    if not win.any():
         return 0.0, float(hz)
-    j = k[int(np.argmax(s[k]))]
     tiny = np.finfo(float).tiny
     med = max(float(np.median(s[win])), tiny)
+    if avoid_shaft:
+        # leave out the bins about a shaft harmonic that is itself a line of this SES
+        # (>= 6 dB above the local median); a harmonic that is not there guards nothing
+        # (UNSW's BPFI, 71.1 Hz at 10 Hz, sits a bin from the 7th)
+        order = k * df / shaft
+        m = np.round(order)
+        near = np.abs(order - m) * shaft <= np.maximum(2 * df, SHAFT_GUARD * k * df)
+        k_m = np.clip(np.round(m * shaft / df).astype(int), 0, len(s) - 1)
+        present = s[k_m] >= SHAFT_LINE_RATIO * med
+        k = k[~(near & present) | (m == 0)]
+    if k.size == 0:
+        return 0.0, float(hz)
+    j = k[int(np.argmax(s[k]))]
     return float(20.0 * np.log10(max(float(s[j]), tiny) / med)), float(f[j])
 
 
@@ -339,8 +353,13 @@ def diagnose(
         if not (0 <= lo < hi <= fs / 2):
             raise ParameterError(f"band must satisfy 0 <= low < high <= fs/2, got {band!r}")
     results = []  # (route, band, kurtosis, lines, scores)
-    for route in routes:
+    xv = float(np.var(np.asarray(x, dtype=float)))
+    for route in list(routes):
         y = route_signal(x, fs, route)
+        if route == "drs" and len(routes) > 1 and float(np.var(y)) < DRS_MIN_FRACTION * xv:
+            # an (almost) deterministic record: its "random part" is residue, not signal
+            routes = tuple(r for r in routes if r != "drs")
+            continue
         if band is not None:
             spec = np.fft.fft(y - y.mean())
             k = np.arange(int(np.ceil(lo * y.size / fs)), int(np.floor(hi * y.size / fs)) + 1)
