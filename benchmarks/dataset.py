@@ -22,7 +22,11 @@ import time
 
 import jax
 
-from jaxgear._dataset import _create_store, _Program, parse_spec
+import jaxgear as jg
+
+# the pipeline's stages, timed one by one: no public API exposes them (allowlisted in
+# tests/test_layering.py)
+from jaxgear._dataset import _create_store, _Program
 
 SPEC = """
 [dataset]
@@ -74,7 +78,7 @@ def main():
     for b, repeats in zip(batches, reps):
         s = SPEED[a.rig]
         text = SPEC.format(rig=a.rig, n=b, duration=a.duration, fs=a.fs, lo=0.9 * s, hi=1.1 * s)
-        spec = parse_spec(text)
+        spec = jg.parse_dataset_spec(text)
         prog = _Program(spec, b)
         out.setdefault("steps", spec.layout.plan.n_steps)
         out.setdefault("dt", spec.layout.dt)

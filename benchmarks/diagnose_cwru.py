@@ -67,8 +67,6 @@ def label(name: str) -> dict | None:
 
 def run(paths) -> list[dict]:
     import jaxgear as jg
-    from jaxgear._diagnostics import diagnose
-    from jaxgear._loaders import load
 
     rows = []
     for p in paths:
@@ -76,10 +74,10 @@ def run(paths) -> list[dict]:
         if lab is None:
             continue
         fe = lab["end"] == "FE"
-        rec = load(p, channel="FE" if fe else None)
+        rec = jg.load_recording(p, channel="FE" if fe else None)
         bearing = "mfpt" if lab["dataset"] == "mfpt" else ("skf6203" if fe else "skf6205")
         t = time.perf_counter()
-        d = diagnose(
+        d = jg.diagnose(
             rec.signal,
             rec.fs,
             jg.bearing(bearing),

@@ -20,8 +20,6 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxgear as jg  # noqa: E402
-from jaxgear._rig import resonance_hz  # noqa: E402
-from jaxgear._simulate import make_plan, run  # noqa: E402
 
 
 def main():
@@ -43,9 +41,10 @@ def main():
     }
     rigs = [jg.with_fault(base, block, f) for f in cases.values()]
     stacked = jax.tree.map(lambda *x: jnp.stack(x), *rigs)
-    plan, dt = make_plan(a.duration, a.fs, channels=(base.sensor,))
-    acc, ok = eqx.filter_vmap(lambda r: run(r, jax.random.key(0), jnp.asarray(dt), plan))(stacked)
-    fr = float(resonance_hz(base.blocks[block]))
+    plan, dt = jg.make_plan(a.duration, a.fs, channels=(base.sensor,))
+    run = eqx.filter_jit(eqx.filter_vmap(lambda r: jg.trajectory(r, jax.random.key(0), dt, plan)))
+    acc, ok = run(stacked)
+    fr = float(jg.resonance_hz(base.blocks[block]))
     band = (0.8 * fr, min(1.2 * fr, 0.45 * a.fs))
     freqs = jg.fault_frequencies(base.blocks[block].geometry, base.operating.shaft_hz).as_dict()
     out = {

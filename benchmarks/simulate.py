@@ -19,7 +19,6 @@ import equinox as eqx  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import jaxgear as jg  # noqa: E402
-from jaxgear._simulate import make_plan, trajectory  # noqa: E402
 
 
 def main():
@@ -34,7 +33,7 @@ def main():
     base = jg.rig(a.rig)
     block = base.sensor.split(".")[0]
     rig = jg.with_fault(base, block, jg.fault(a.fault, jg.DEFAULT_FAULT_WIDTH.get(a.fault, 0.0)))
-    plan, dt = make_plan(a.duration, a.fs, channels=(rig.sensor,))
+    plan, dt = jg.make_plan(a.duration, a.fs, channels=(rig.sensor,))
     dt = jnp.asarray(dt)
     out = {
         "rig": a.rig,
@@ -46,10 +45,10 @@ def main():
         "devices": [str(d) for d in jax.devices()],
         "results": [],
     }
-    single = jax.jit(lambda r, k: trajectory(r, k, dt, plan)[0])
+    single = jax.jit(lambda r, k: jg.trajectory(r, k, dt, plan)[0])
     batched = jax.jit(
         jax.vmap(
-            lambda w, k: trajectory(
+            lambda w, k: jg.trajectory(
                 eqx.tree_at(lambda r: r.blocks[block].fault.width, rig, jnp.atleast_1d(w)),
                 k,
                 dt,
