@@ -44,11 +44,10 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import identification as idf  # noqa: E402
-from identification._excite import calibrate_excitation, with_excitation  # noqa: E402
-from jaxgear._params import get_path, set_path  # noqa: E402
 
 DATA = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data"
 G = 9.80665
@@ -56,7 +55,7 @@ G = 9.80665
 
 def synthetic(a):
     fs = 48000.0 if a.rig == "cwru" else 50000.0
-    rig = with_excitation(jg.rig(a.rig), 20000.0, a.force_psd)
+    rig = idf.with_excitation(jg.rig(a.rig), 20000.0, a.force_psd)
     paths = a.params.split(",") if a.params else list(idf.fittable_paths(rig))
     t0 = time.perf_counter()
     sig = jg.simulate(
@@ -67,7 +66,7 @@ def synthetic(a):
     )
     space = idf.param_space(rig, paths)
     rng = np.random.default_rng(a.seed)
-    true = np.array([float(np.asarray(get_path(rig, p))) for p in paths])
+    true = np.array([float(np.asarray(jg.get_path(rig, p))) for p in paths])
     start = true * np.exp(rng.uniform(np.log(0.5), np.log(2.0), len(paths)))
     res = idf.fit(
         rig,
@@ -83,9 +82,10 @@ def synthetic(a):
         progress=True,
     )
     rows = {}
+    reported = res.report()["params"]
     for i, p in enumerate(paths):
         rows[p] = {
-            "kind": idf._space.kind_of(p),
+            "kind": reported[p]["kind"],
             "start_ratio": round(float(start[i] / true[i]), 4),
             "fitted_ratio": round(float(res.fitted[i] / true[i]), 5),
             "rel_std": float(res.rel_std[i]),
@@ -123,9 +123,9 @@ def synthetic(a):
 def _truth(rig, paths, seed):
     rng = np.random.default_rng(seed)
     factors = np.exp(rng.uniform(np.log(0.7), np.log(1.4), len(paths)))
-    true = np.array([float(np.asarray(get_path(rig, p))) for p in paths]) * factors
+    true = np.array([float(np.asarray(jg.get_path(rig, p))) for p in paths]) * factors
     for p, v in zip(paths, true):
-        rig = set_path(rig, p, float(v))
+        rig = jg.set_path(rig, p, float(v))
     return rig, true, factors
 
 
@@ -138,7 +138,7 @@ def default(a):
     fs = 48000.0
     base = jg.rig("cwru")
     paths = list(idf.fittable_paths(base))
-    exc = with_excitation(base, 0.45 * fs, a.force_psd)
+    exc = idf.with_excitation(base, 0.45 * fs, a.force_psd)
     true_rig, true, factors = _truth(exc, paths + ["operating.force_psd"], a.seed)
     t0 = time.perf_counter()
     sig = jg.simulate(true_rig, duration=a.measured_s, fs=fs, seed=7)
@@ -216,7 +216,7 @@ def default(a):
 def methods(a):
     """Each method twice on one synthetic CWRU problem (cold: with compilation; warm)."""
     fs = 48000.0
-    exc = with_excitation(jg.rig("cwru"), 20000.0, a.force_psd)
+    exc = idf.with_excitation(jg.rig("cwru"), 20000.0, a.force_psd)
     paths = (
         a.params.split(",")
         if a.params
@@ -295,9 +295,11 @@ def real(a):
     rec = jg.load_recording(DATA / "cwru" / "normal_0_97.mat", channel="DE")
     x = rec.signal * G
     band = (500.0, 20000.0)
-    rig = set_path(jg.rig("cwru"), "operating.shaft_hz", float(rec.shaft_hz))
+    rig = jg.set_path(jg.rig("cwru"), "operating.shaft_hz", float(rec.shaft_hz))
     target = idf.make_target(x, rec.fs, band=band, nperseg=a.nperseg)
-    rig = calibrate_excitation(with_excitation(rig, 0.45 * rec.fs), target, duration=a.duration)
+    rig = idf.calibrate_excitation(
+        idf.with_excitation(rig, 0.45 * rec.fs), target, duration=a.duration
+    )
     space = idf.param_space(rig, a.params.split(",") if a.params else None)
     t0 = time.perf_counter()
     res = idf.fit(
@@ -315,17 +317,15 @@ def real(a):
     (out / "fit_cwru_normal.toml").write_text(jg.to_toml(res.rig))
 
     # PSD distance before / after on independent seeds, and the figure
-    plan, dt = jg._simulate.make_plan(0.5, rec.fs, channels=(rig.sensor,))
+    plan, dt = jg.make_plan(0.5, rec.fs, channels=(rig.sensor,))
+    run = eqx.filter_jit(jg.trajectory)
     keys = jax.random.split(jax.random.key(777), 4)
     sims = [
-        np.stack([np.asarray(jg._simulate.run(r, k, dt, plan)[0][:, 0]) for k in keys])
-        for r in (rig, res.rig)
+        np.stack([np.asarray(run(r, k, dt, plan)[0][:, 0]) for k in keys]) for r in (rig, res.rig)
     ]
     d0 = idf.log_psd_distance(sims[0], x, rec.fs, band, a.nperseg)
     d1 = idf.log_psd_distance(sims[1], x, rec.fs, band, a.nperseg)
-    from identification._plot import plot_fit
-
-    plot_fit(
+    idf.plot_fit(
         x,
         rec.fs,
         sims[0],
@@ -345,7 +345,7 @@ def real(a):
         ("outer", "12k_Drive_End_OR007@6_0_130.mat"),
     ):
         meas = jg.load_recording(DATA / "cwru" / record, channel="DE")
-        r = set_path(res.rig, "operating.shaft_hz", float(meas.shaft_hz))
+        r = jg.set_path(res.rig, "operating.shaft_hz", float(meas.shaft_hz))
         angle = jg.load_zone_angle(r, "de") if kind == "outer" else None
         r = jg.with_fault(r, "de", jg.fault(kind, jg.DEFAULT_FAULT_WIDTH[kind], angle=angle))
         sim = jg.simulate(r, duration=a.predict_s, fs=meas.fs, seed=5)

@@ -1,0 +1,205 @@
+"""The import direction between the layers, read from the source (no imports run).
+
+- notebooks and benchmarks use only public names of `jaxgear` and `identification`;
+- `jaxgear` never imports `identification` at module level (the CLI's ``fit``
+  subcommand finds it inside a function, so the core installs and runs without it);
+- `identification` uses only `jaxgear`'s public names;
+- `jaxgear/__init__.py` re-exports under the defining names.
+
+A private name is any dotted part that starts with one underscore (``jaxgear._simulate``,
+``jaxgear.cli._say``), whether imported (``from jaxgear._x import y``, ``import
+jaxgear._x``, ``from jaxgear.cli import _y``) or reached as an attribute of the package
+(``jg._simulate.run``, ``identification._plot``). Dunders (``__version__``) are public.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import pathlib
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+PACKAGES = ("jaxgear", "identification")
+
+# Files still allowed to use private names, each with the reason. Remove an entry once
+# its file is on the public API (the test does not fail on a stale entry, so that
+# whoever fixes a file is not blocked on this list).
+ALLOWED_PRIVATE = {
+    # times the dataset pipeline's stages one by one (`_Program.compile/compute`,
+    # `_create_store`): no public API exposes them
+    "benchmarks/dataset.py",
+    # step-size study: re-runs the solver loop itself (`_simulate._decimate`)
+    "benchmarks/convergence.py",
+    # performance scripts: being switched by their owner (perf_profile times element
+    # laws one by one, which stay internal)
+    "benchmarks/perf_forward.py",
+    "benchmarks/perf_gradient.py",
+    "benchmarks/perf_numba.py",
+    "benchmarks/perf_precision.py",
+    "benchmarks/perf_profile.py",
+    "benchmarks/perf_reference.py",
+}
+
+# `identification` modules still reaching into private `jaxgear` names (issue 13: the CLI
+# subcommands are to share one set of rig options, which then becomes public).
+ALLOWED_IDENTIFICATION = {
+    "identification/_cli.py",  # the CLI's shared rig options: jaxgear.cli._build_rig, _say
+}
+
+# names exported under another name before the rule "no renames on export" (kept: users
+# and tests call them)
+LEGACY_RENAMES = {
+    ("KINDS", "FAULT_KINDS"),
+    ("combine", "combine_faults"),
+    ("example_spec", "example_dataset_spec"),
+    ("load_spec", "load_dataset_spec"),
+    ("parse_spec", "parse_dataset_spec"),
+    ("load", "load_recording"),
+}
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _is_module(dotted: str) -> bool:
+    """``dotted`` (e.g. ``jaxgear.cli``) names a module or package of this repository."""
+    p = REPO.joinpath(*dotted.split("."))
+    return p.with_suffix(".py").is_file() or (p / "__init__.py").is_file()
+
+
+def private_uses(tree: ast.AST, packages=PACKAGES) -> list[str]:
+    """Private names of ``packages`` that ``tree`` imports or reaches, as
+    ``"line N: text"``."""
+    found = []
+    aliases: set[str] = set()  # local names bound to a module of ``packages``
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                parts = a.name.split(".")
+                if parts[0] in packages:
+                    if any(_private(p) for p in parts):
+                        found.append(f"line {node.lineno}: import {a.name}")
+                    aliases.add(a.asname or parts[0])
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            parts = node.module.split(".")
+            if parts[0] not in packages:
+                continue
+            if any(_private(p) for p in parts):
+                found.append(f"line {node.lineno}: from {node.module} import ...")
+                continue
+            for a in node.names:
+                if _private(a.name):
+                    found.append(f"line {node.lineno}: from {node.module} import {a.name}")
+                elif _is_module(f"{node.module}.{a.name}"):
+                    aliases.add(a.asname or a.name)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            base = node.value
+            while isinstance(base, ast.Attribute):
+                base = base.value
+            if isinstance(base, ast.Name) and base.id in aliases:
+                found.append(f"line {node.lineno}: {ast.unparse(node)}")
+    return sorted(set(found), key=lambda f: (int(f.split(":")[0].split()[1]), f))
+
+
+def _notebook_tree(path: pathlib.Path) -> ast.Module:
+    """The code cells of a notebook as one module (IPython magics and shell lines dropped)."""
+    cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+    code = []
+    for c in cells:
+        if c["cell_type"] == "code":
+            src = "".join(c["source"])
+            code.append("\n".join(ln for ln in src.splitlines() if ln.lstrip()[:1] not in "%!"))
+    return ast.parse("\n\n".join(code), filename=str(path))
+
+
+def _user_files() -> list[pathlib.Path]:
+    return sorted(REPO.glob("benchmarks/*.py")) + sorted(REPO.glob("notebooks/*.ipynb"))
+
+
+def _rel(p: pathlib.Path) -> str:
+    return p.relative_to(REPO).as_posix()
+
+
+def test_the_checker_finds_every_form():
+    src = """
+import jaxgear as jg
+import jaxgear._simulate
+import identification as idf
+from jaxgear._params import set_path
+from jaxgear import _xla
+from jaxgear.cli import _say, main
+from identification._plot import plot_fit
+from jaxgear import cli as c
+x = jg._simulate.run
+y = idf._excite.with_excitation
+z = c._build_rig
+ok = (jg.__version__, jg.trajectory, main, other._private)
+"""
+    lines = {int(f.split(":")[0].split()[1]) for f in private_uses(ast.parse(src))}
+    assert lines == {3, 5, 6, 7, 8, 10, 11, 12}
+    assert private_uses(ast.parse("import jaxgear as jg\njg.simulate(jg.rig())\n")) == []
+
+
+@pytest.mark.parametrize("path", _user_files(), ids=_rel)
+def test_notebooks_and_benchmarks_use_public_names(path):
+    tree = _notebook_tree(path) if path.suffix == ".ipynb" else ast.parse(path.read_text())
+    found = private_uses(tree)
+    if _rel(path) in ALLOWED_PRIVATE:
+        pytest.skip(f"allowlisted in tests/test_layering.py ({len(found)} private uses)")
+    assert not found, f"{_rel(path)} uses private names: " + "; ".join(found)
+
+
+def _module_level_imports(tree: ast.Module):
+    """Import statements executed when the module is imported (not inside a function)."""
+    todo = list(tree.body)
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            continue
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        todo.extend(ast.iter_child_nodes(node))
+
+
+@pytest.mark.parametrize("path", sorted(REPO.glob("jaxgear/**/*.py")), ids=_rel)
+def test_jaxgear_never_imports_identification_at_module_level(path):
+    bad = []
+    for node in _module_level_imports(ast.parse(path.read_text())):
+        names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module]
+        if any(n and n.split(".")[0] == "identification" for n in names):
+            bad.append(f"line {node.lineno}")
+    assert not bad, f"{_rel(path)} imports identification at module level ({', '.join(bad)})"
+
+
+@pytest.mark.parametrize("path", sorted(REPO.glob("identification/**/*.py")), ids=_rel)
+def test_identification_uses_public_jaxgear_names(path):
+    found = private_uses(ast.parse(path.read_text()), packages=("jaxgear",))
+    if _rel(path) in ALLOWED_IDENTIFICATION:
+        pytest.skip(f"allowlisted in tests/test_layering.py ({len(found)} private uses)")
+    assert not found, f"{_rel(path)} uses private jaxgear names: " + "; ".join(found)
+
+
+def test_exports_keep_their_defining_names():
+    tree = ast.parse((REPO / "jaxgear" / "__init__.py").read_text())
+    renamed = {
+        (a.name, a.asname)
+        for node in tree.body
+        if isinstance(node, ast.ImportFrom) and node.level == 1
+        for a in node.names
+        if a.asname and a.asname != a.name
+    }
+    assert renamed <= LEGACY_RENAMES, f"renamed on export: {sorted(renamed - LEGACY_RENAMES)}"
+
+
+def test_the_oracle_is_public_as_a_test_oracle():
+    import jaxgear
+    import jaxgear.testing as t
+
+    for name in ("reference_model", "reference_solve", "reference_equilibrium", "fir_taps"):
+        assert callable(getattr(t, name)), name
+    assert "oracle" in t.__doc__
+    assert not hasattr(jaxgear, "reference_solve")  # the library's namespace stays the model's
