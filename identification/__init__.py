@@ -4,11 +4,20 @@ target = make_target(measured, fs, band=(500, 20000))
 space = param_space(rig, ["blocks.de.res_k", "blocks.de.res_c"])
 result = fit(rig, target, space=space, method="lm")
 result.report()           # fitted values, Laplace std, identifiability
+
+Several records sharing the structure (a healthy one and one of a known fault), the
+fault's slot width fitted too::
+
+    rigs = [rig, jaxgear.with_fault(rig, "de", jaxgear.fault("inner", 0.18e-3))]
+    space = param_space(rigs, ["blocks.de.res_k", "blocks.de.fault.width"])
+    result = fit(rigs, [target_healthy, target_inner], space=space)
 """
 
-from jaxgear._params import FITTABLE as FITTABLE
-from jaxgear._params import fittable_paths as fittable_paths
+from jaxgear import FITTABLE as FITTABLE
+from jaxgear import fittable_paths as fittable_paths
 
+from ._excite import calibrate_excitation as calibrate_excitation
+from ._excite import with_excitation as with_excitation
 from ._fit import FitResult as FitResult
 from ._fit import fit as fit
 from ._losses import SpectralTarget as SpectralTarget
@@ -16,5 +25,6 @@ from ._losses import log_psd_distance as log_psd_distance
 from ._losses import loss as loss
 from ._losses import make_target as make_target
 from ._losses import residuals as residuals
+from ._plot import plot_fit as plot_fit
 from ._space import ParamSpace as ParamSpace
 from ._space import param_space as param_space

@@ -96,7 +96,6 @@ def _pair(text: str, what: str) -> tuple[float, float]:
 
 def _run(a) -> None:
 
-
     import jaxgear as jg
     from jaxgear import ParameterError
     from jaxgear._params import get_path

@@ -10,15 +10,16 @@ mean level in dB over the fit band. The level is then usually fitted too.
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgear._params import set_path
-from jaxgear._rig import Rig
-from jaxgear._simulate import DEFAULT_DT, DEFAULT_SETTLE, make_plan, run
+from jaxgear import DEFAULT_DT, DEFAULT_SETTLE, Rig, make_plan, set_path, trajectory
 
 from ._losses import SpectralTarget, _psd_db
+
+_run = eqx.filter_jit(trajectory)
 
 
 def with_excitation(rig: Rig, band: float, psd: float = 1.0) -> Rig:
@@ -41,7 +42,7 @@ def calibrate_excitation(
     target's band equals the measured one (one simulation; the response is linear
     in the force where the excitation dominates)."""
     plan, dt_used = make_plan(duration, target.fs, dt=dt, settle=settle, channels=(rig.sensor,))
-    acc, ok = run(rig, jax.random.key(seed), jnp.asarray(dt_used), plan)
+    acc, ok = _run(rig, jax.random.key(seed), jnp.asarray(dt_used), plan)
     if not bool(ok):
         return rig
     n = target.nperseg[0]

@@ -48,13 +48,20 @@ import numpy as np
 import optax
 import optimistix as optx
 
-from jaxgear._errors import ParameterError, SimulationError
-from jaxgear._params import set_path
-from jaxgear._rig import Rig, validate_rig
-from jaxgear._simulate import DEFAULT_DT, DEFAULT_SETTLE, make_plan, trajectory
+from jaxgear import (
+    DEFAULT_DT,
+    DEFAULT_SETTLE,
+    ParameterError,
+    Rig,
+    SimulationError,
+    make_plan,
+    set_path,
+    trajectory,
+    validate_rig,
+)
 
 from ._losses import SpectralTarget, residuals
-from ._space import ParamSpace, kind_of
+from ._space import ParamSpace, kind_of, split_record
 
 #: Relative standard deviation below which a parameter counts as identified.
 IDENTIFIED_STD = 0.05
@@ -101,6 +108,9 @@ class FitResult:
             one, or why not; criteria: the last values of the three tests.
         restarts: one dict per restart (start, fitted, final_loss, converged, ...);
             spread: per parameter, largest |log(restart / fitted)| over them.
+        rigs: the fitted rig of each record (several-record fits; ``rig`` is the
+            first); record_losses: {'initial': [...], 'final': [...]} spectral loss
+            per record [dB^2] with the fixed seeds (several records only).
     """
 
     rig: Rig
@@ -127,6 +137,8 @@ class FitResult:
     status_reason: list[str] = dataclasses.field(default_factory=list)
     restarts: list[dict] = dataclasses.field(default_factory=list)
     spread: np.ndarray | None = None
+    rigs: list = dataclasses.field(default_factory=list)
+    record_losses: dict = dataclasses.field(default_factory=dict)
 
     def report(self) -> dict:
         """JSON-serialisable summary (what ``jaxgear fit --report`` writes)."""
@@ -189,38 +201,83 @@ class FitResult:
                 "restarts_agree_within_std": AGREE_STD,
             },
             "history": [num(v) for v in self.history],
+            **(
+                {
+                    "records": [
+                        {
+                            "initial_loss": num(a),
+                            "final_loss": num(b),
+                            "final_rms_db": num(math.sqrt(max(b, 0.0))),
+                        }
+                        for a, b in zip(self.record_losses["initial"], self.record_losses["final"])
+                    ]
+                }
+                if self.record_losses
+                else {}
+            ),
         }
 
 
 class _Problem(eqx.Module):
-    """The jitted pieces of one fit: simulation of K seeds, loss, residuals."""
+    """The jitted pieces of one fit: simulation of K seeds per record, loss, residuals.
 
-    rig: Rig
+    One record (a rig and the target it is fitted to) or several sharing the
+    parameters of ``space`` (`ParamSpace.records`): the residual vector is the
+    records' residual vectors end to end, so the loss is the sum of their losses.
+    """
+
+    rigs: tuple  # one Rig per record
     prior_mean: jax.Array  # theta of the start: the prior's centre
     space: ParamSpace = eqx.field(static=True)
-    target: SpectralTarget = eqx.field(static=True)
-    plan: object = eqx.field(static=True)
-    dt: float = eqx.field(static=True)
+    targets: tuple = eqx.field(static=True)  # SpectralTarget per record
+    plans: tuple = eqx.field(static=True)
+    dts: tuple = eqx.field(static=True)
     prior_std: float = eqx.field(static=True)  # log units; inf: no prior
 
-    def signals(self, theta, keys, adjoint=None):
-        rig = self.space.apply(self.rig, theta)
-        sim = lambda k: trajectory(rig, k, jnp.asarray(self.dt), self.plan, adjoint)
+    @property
+    def n_residuals(self) -> int:
+        """Spectral residuals of all records (the prior's come after them)."""
+        return sum(t.n_residuals for t in self.targets)
+
+    def signals(self, theta, keys, adjoint=None, record: int = 0):
+        """Sensor signals of one record, one row per slip key. Record k > 0 folds k
+        into the keys: its slips are independent of record 0's."""
+        rig = self.space.apply(self.rigs[record], theta, record=record)
+        plan, dt = self.plans[record], self.dts[record]
+        if record:
+            keys = jax.vmap(lambda k: jax.random.fold_in(k, record))(keys)
+        sim = lambda k: trajectory(rig, k, jnp.asarray(dt), plan, adjoint)
         acc, ok = jax.vmap(sim)(keys)
         return acc[..., 0], jnp.all(ok)
 
     def residuals(self, theta, keys, adjoint=None):
-        """Spectral residuals, then the prior's (`fit`, ``prior_std``)."""
-        x, ok = self.signals(theta, keys, adjoint)
-        r = residuals(x, self.target)
+        """Spectral residuals of every record, then the prior's (`fit`, ``prior_std``)."""
+        parts, ok = [], jnp.asarray(True)
+        for k, target in enumerate(self.targets):
+            x, ok_k = self.signals(theta, keys, adjoint, record=k)
+            parts.append(residuals(x, target))
+            ok = ok & ok_k
         if math.isfinite(self.prior_std):
-            w = math.sqrt(HANN_ENBW / self.target.n_residuals) / self.prior_std
-            r = jnp.concatenate([r, w * (theta - self.prior_mean)])
-        return r, ok
+            w = math.sqrt(HANN_ENBW / self.n_residuals) / self.prior_std
+            parts.append(w * (theta - self.prior_mean))
+        return jnp.concatenate(parts), ok
+
+    def record_losses(self, theta, keys):
+        """Spectral loss of each record [dB^2] (no prior)."""
+        out = []
+        for k, target in enumerate(self.targets):
+            x, _ = self.signals(theta, keys, record=k)
+            out.append(jnp.sum(residuals(x, target) ** 2))
+        return jnp.stack(out)
 
     def loss(self, theta, keys):
         r, ok = self.residuals(theta, keys)
         return jnp.sum(r**2), ok
+
+
+@eqx.filter_jit
+def _record_losses(problem: _Problem, theta, keys):
+    return problem.record_losses(theta, keys)
 
 
 @eqx.filter_jit
@@ -379,8 +436,8 @@ class _Criteria:
 
 
 def fit(
-    rig: Rig,
-    target: SpectralTarget,
+    rig,
+    target,
     *,
     space: ParamSpace,
     start=None,
@@ -413,16 +470,24 @@ def fit(
 
     Args:
         rig: the starting rig (its values are the fit's start); the operating point
-            (speed, load, faults) should be the measured one's.
-        target: measured spectra and loss settings (`make_target`).
-        space: trained parameters and their search box (`param_space`).
+            (speed, load, faults) should be the measured one's. Several records: a
+            list of rigs, one per target (e.g. the healthy rig and
+            ``jaxgear.with_fault(rig, "de", jaxgear.fault("inner", width))`` for a
+            record of a known fault), or one rig for all.
+        target: measured spectra and loss settings (`make_target`), or a list of
+            them, one per record: the loss is the sum of the records' losses and the
+            parameters of ``space`` are shared as `param_space` of the list of rigs
+            says (a fault width, ``blocks.de.fault.width``, by the fault records).
+        space: trained parameters and their search box (`param_space`; of the list
+            of rigs for several records).
         start: starting values [SI] of ``space.paths`` (default: the space's reference
             values). A new start with the same space and target reuses the compiled
             programs.
         method: one of `METHODS` (module docstring); default `DEFAULT_METHOD`.
         steps: most iterations (default 30 for the least-squares methods, 100 for
             L-BFGS and Adam).
-        duration: simulated duration per seed and step [s].
+        duration: simulated duration per seed and step [s] (several records: one
+            value for all, or one per record).
         seeds: slip seeds simulated and averaged (as spectra) per step.
         seed: seed of the slip draws (and of the restarts' starts).
         learning_rate: Adam's rate in log units (0.05 = 5 % per step at most,
@@ -456,7 +521,8 @@ def fit(
 
     Returns:
         `FitResult`; the loss and the covariance at the end are evaluated with a
-        fixed set of ``seeds`` seeds.
+        fixed set of ``seeds`` seeds. Several records: ``rig`` is the first record's
+        fitted rig, ``rigs`` all of them, ``record_losses`` the loss of each.
 
     Raises:
         ParameterError: bad settings; SimulationError: the starting rig does not
@@ -484,16 +550,38 @@ def fit(
         raise ParameterError("resume needs a checkpoint file")
     if checkpoint is not None and method.startswith("optx"):
         raise ParameterError(f"method {method!r} runs as one program: no checkpoints")
-    validate_rig(rig)
+    targets = (target,) if isinstance(target, SpectralTarget) else tuple(target)
+    if not targets or not all(isinstance(t, SpectralTarget) for t in targets):
+        raise ParameterError("target must be a SpectralTarget (make_target) or a list of them")
+    rigs = (rig,) * len(targets) if isinstance(rig, Rig) else tuple(rig)
+    if len(rigs) != len(targets):
+        raise ParameterError(f"{len(rigs)} rigs for {len(targets)} targets: give one per target")
+    if space.records is not None and space.n_records > len(targets):
+        raise ParameterError(
+            f"the parameter space names record {space.n_records - 1}; there are "
+            f"{len(targets)} targets"
+        )
+    if space.records is None and len(targets) > 1:
+        raise ParameterError("several targets need param_space(list of rigs, ...)")
+    durations = (duration,) * len(targets) if np.isscalar(duration) else tuple(duration)
+    if len(durations) != len(targets):
+        raise ParameterError(f"{len(durations)} durations for {len(targets)} targets")
+    for r in rigs:
+        validate_rig(r)
     resample = (method == "adam") if resample is None else resample
     if resample and method != "adam":
         raise ParameterError("resample=True needs method='adam'")
-    plan, dt_used = make_plan(duration, target.fs, dt=dt, settle=settle, channels=(rig.sensor,))
-    need = max(target.nperseg)
-    if plan.n_out < need:
-        raise ParameterError(
-            f"duration={duration} s gives {plan.n_out} samples, fewer than nperseg={need}"
-        )
+    plans, dts = [], []
+    for k, (r, t, d) in enumerate(zip(rigs, targets, durations)):
+        plan, dt_used = make_plan(d, t.fs, dt=dt, settle=settle, channels=(r.sensor,))
+        need = max(t.nperseg)
+        if plan.n_out < need:
+            which = f" (record {k})" if len(targets) > 1 else ""
+            raise ParameterError(
+                f"duration={d} s gives {plan.n_out} samples{which}, fewer than nperseg={need}"
+            )
+        plans.append(plan)
+        dts.append(dt_used)
     t_start = time.perf_counter()
     fixed = _keys(seed, 0, seeds)  # the seeds of the start/final evaluations (and LM)
 
@@ -501,7 +589,7 @@ def fit(
     if not bool(jnp.all(jnp.isfinite(theta0))):
         raise ParameterError("start values must be positive and finite")
     theta0 = space.clip(theta0)
-    problem = _Problem(rig, theta0, space, target, plan, dt_used, prior_std)
+    problem = _Problem(rigs, theta0, space, targets, tuple(plans), tuple(dts), prior_std)
 
     initial_loss, ok0 = _loss(problem, theta0, fixed)
     if not bool(ok0) or not np.isfinite(float(initial_loss)):
@@ -542,8 +630,8 @@ def fit(
         else:
             r, jac, _ = _residuals_and_jacobian(problem, theta, fixed)
             r, jac = np.asarray(r), np.asarray(jac)
-        rel_std, lam_f, vec = _covariance(r, jac, target.n_residuals, prior_std)
-        final = r[: target.n_residuals]
+        rel_std, lam_f, vec = _covariance(r, jac, problem.n_residuals, prior_std)
+        final = r[: problem.n_residuals]
         final_loss = float(final @ final)
         main["objective"] = float(r @ r)
         if main["converged"]:
@@ -626,12 +714,23 @@ def fit(
             else:
                 reasons[i] += f"; {restarts} restart(s) agree within {AGREE_STD:g} std"
 
-    out = rig
-    for p, v in zip(space.paths, fitted):
-        out = set_path(out, p, float(v))
+    fitted_rigs = []
+    for k, r in enumerate(rigs):
+        for i, (p, v) in enumerate(zip(space.paths, fitted)):
+            if space.records is None or k in space.records[i]:
+                r = set_path(r, split_record(p)[0], float(v))
+        fitted_rigs.append(r)
+    per_record = {}
+    if len(targets) > 1:
+        per_record = {
+            "initial": [float(v) for v in _record_losses(problem, theta0, fixed)],
+            "final": [float(v) for v in _record_losses(problem, theta, fixed)],
+        }
     message = ("converged: " if main["converged"] else "not converged: ") + main["reason"]
     return FitResult(
-        rig=out,
+        rig=fitted_rigs[0],
+        rigs=fitted_rigs,
+        record_losses=per_record,
         paths=space.paths,
         initial=space.values(theta0),
         fitted=fitted,
@@ -662,7 +761,7 @@ def _prior_part(problem: _Problem, theta) -> float:
     if not math.isfinite(problem.prior_std):
         return 0.0
     d = np.asarray(theta) - np.asarray(problem.prior_mean)
-    return HANN_ENBW / problem.target.n_residuals / problem.prior_std**2 * float(d @ d)
+    return HANN_ENBW / problem.n_residuals / problem.prior_std**2 * float(d @ d)
 
 
 def _run(

@@ -31,8 +31,7 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgear._errors import ParameterError
-from jaxgear._spectra import squared_envelope_spectrum, welch_psd
+from jaxgear import ParameterError, squared_envelope_spectrum, welch_psd
 
 _TINY = 1e-300  # PSD floor before the log (float64)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxgear._spectra import welch_psd
+from jaxgear import welch_psd
 
 
 def plot_fit(measured, fs, initial, fitted, history, path=None, *, band, nperseg=1024, title=""):

@@ -19,8 +19,7 @@ import pytest
 
 import identification as idf
 import jaxgear as jg
-from identification import _fit
-from identification._excite import with_excitation
+from identification import _fit, with_excitation
 from jaxgear._excitation import draw_excitation, excitation_force
 from jaxgear._params import get_path, load_config
 
@@ -138,9 +137,11 @@ def cwru_case():
 
 def _problem(case):
     rig, target, space, _, start = case
-    plan, dt = jg._simulate.make_plan(DUR, FS, dt=DT, channels=(rig.sensor,))
+    plan, dt = jg.make_plan(DUR, FS, dt=DT, channels=(rig.sensor,))
     # the fits' own compiled programs (prior about the start, default width)
-    return _fit._Problem(rig, jnp.asarray(space.theta(start)), space, target, plan, dt, 1.0)
+    return _fit._Problem(
+        (rig,), jnp.asarray(space.theta(start)), space, (target,), (plan,), (dt,), 1.0
+    )
 
 
 def test_gradients_match_finite_differences(cwru_case):

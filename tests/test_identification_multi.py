@@ -1,0 +1,112 @@
+"""Fits to several records at once (issue 14 item 4): a healthy and a fault record
+sharing the structural parameters, and the fault's slot width fitted from the fault
+record.
+
+Oracle: known parameters. The "measured" records are simulated from the truth with
+other slip seeds; the fit starts from perturbed values. CI-sized: 0.2 s measured at
+48 kHz, 0.03 s per seed in the fit, Welch 256, three parameters, one compiled
+problem serving both recovery tests.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import identification as idf
+import jaxgear as jg
+
+FS = 48000.0
+BAND = (500.0, 20000.0)
+NPERSEG = 256
+DT = 6e-6  # as in test_identification: the CI-sized step for "measured" and fit alike
+WIDTH = 0.007 * 25.4e-3  # CWRU's 0.007 in EDM slot [m]
+PATHS = ["blocks.de.res_k", "blocks.de.res_c", "blocks.de.fault.width"]
+START = np.array([1.3, 0.8, 0.6])  # start / truth
+
+
+@pytest.fixture(scope="module")
+def two_records():
+    healthy = idf.with_excitation(jg.rig("cwru"), 20000.0, 1e-4)
+    inner = jg.with_fault(healthy, "de", jg.fault("inner", WIDTH))
+    targets = [
+        idf.make_target(
+            jg.simulate(r, duration=0.2, fs=FS, dt=DT, seed=s).accel, FS, band=BAND, nperseg=NPERSEG
+        )
+        for r, s in ((healthy, 101), (inner, 102))
+    ]
+    rigs = [healthy, inner]
+    space = idf.param_space(rigs, PATHS)
+    true = space.reference.copy()
+    res = idf.fit(
+        rigs,
+        targets,
+        space=space,
+        start=true * START,
+        duration=0.03,
+        seeds=4,
+        dt=DT,
+        steps=12,
+        progress=False,
+    )
+    return res, true
+
+
+def test_shared_paths_and_record_suffix():
+    """A path is shared by the records that have it positive; @k picks one record;
+    shared values must agree; a width's box stays below half the ball."""
+    h = idf.with_excitation(jg.rig("cwru"), 20000.0, 1e-4)
+    f = jg.with_fault(h, "de", jg.fault("outer", WIDTH))
+    s = idf.param_space(
+        [h, f], ["blocks.de.res_k", "blocks.de.fault.width", "operating.force_psd@1"]
+    )
+    assert s.records == ((0, 1), (1,), (1,))
+    assert s.upper[1] == pytest.approx(0.5 * float(h.blocks["de"].geometry.d_ball))
+    assert idf._space.kind_of("blocks.de.fault.width") == "size"
+    default = idf.param_space([h, f])
+    assert "operating.force_psd@0" in default.paths and "operating.force_psd@1" in default.paths
+    assert "blocks.de.res_k" in default.paths
+    f2 = jg.set_path(f, "blocks.de.res_k", 1e9)
+    with pytest.raises(jg.ParameterError, match="fit blocks.de.res_k@1 separately"):
+        idf.param_space([h, f2], ["blocks.de.res_k"])
+    with pytest.raises(jg.ParameterError, match="only 2 records"):
+        idf.param_space([h, f], ["blocks.de.res_k@2"])
+    with pytest.raises(jg.ParameterError, match="only positive"):
+        idf.param_space([h, h], ["blocks.de.fault.width"])  # no record has a fault
+    with pytest.raises(jg.ParameterError, match="several records"):
+        idf.param_space(h, ["blocks.de.res_k@0"])
+    t = idf.make_target(np.random.default_rng(0).normal(size=4800), FS, nperseg=NPERSEG)
+    with pytest.raises(jg.ParameterError, match="2 rigs for 3 targets"):
+        idf.fit([h, f], [t, t, t], space=s)
+    with pytest.raises(jg.ParameterError, match="several targets need"):
+        idf.fit(h, [t, t], space=idf.param_space(h, ["blocks.de.res_k"]))
+
+
+def test_two_record_fit_recovers_shared_parameters(two_records):
+    """Healthy + inner-fault records, res_k and res_c shared: converged, both within
+    the issue's tolerances (3 % stiffness, 10 % damping), and each record's loss is
+    reported and lower than at the start."""
+    res, true = two_records
+    assert res.converged, res.reason
+    err = res.fitted / true - 1
+    assert abs(err[0]) < 0.03 and abs(err[1]) < 0.10, err
+    rl = res.record_losses
+    assert len(rl["final"]) == 2 and all(b < a for a, b in zip(rl["initial"], rl["final"]))
+    assert sum(rl["final"]) == pytest.approx(res.final_loss, rel=1e-9)
+    rep = res.report()
+    assert len(rep["records"]) == 2 and rep["params"]["blocks.de.fault.width"]["kind"] == "size"
+    # the fitted rigs: shared values in both, the width only in the fault record
+    assert float(np.asarray(res.rigs[0].blocks["de"].res_k)) == pytest.approx(res.fitted[0])
+    assert float(np.asarray(res.rigs[1].blocks["de"].res_k)) == pytest.approx(res.fitted[0])
+    assert float(np.asarray(res.rigs[0].blocks["de"].fault.width).ravel()[0]) == 0.0
+    assert float(np.asarray(res.rigs[1].blocks["de"].fault.width).ravel()[0]) == pytest.approx(
+        res.fitted[2]
+    )
+
+
+def test_fault_width_fitted_from_fault_record(two_records):
+    """The slot width, started 40 % low, ends within 30 % of the truth (the issue's
+    criterion for CWRU's 0.178 mm EDM slot)."""
+    res, true = two_records
+    assert abs(res.fitted[2] / true[2] - 1) < 0.30, res.fitted[2] / true[2]
+    assert res.status[2] in ("identified", "weak")
