@@ -31,8 +31,10 @@ from ._errors import ParameterError as ParameterError
 from ._errors import SimulationError as SimulationError
 from ._excitation import Excitation as Excitation
 from ._excitation import draw_excitation as draw_excitation
+from ._faults import KIND_TABLE as KIND_TABLE
 from ._faults import KINDS as FAULT_KINDS
 from ._faults import ROUGHNESS_KNOTS as ROUGHNESS_KNOTS
+from ._faults import FaultKind as FaultKind
 from ._faults import LocalizedFault as LocalizedFault
 from ._faults import combine as combine_faults
 from ._faults import fault as fault

@@ -16,6 +16,7 @@ every fault type.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import equinox as eqx
@@ -28,7 +29,66 @@ from ._errors import ParameterError
 from ._geometry import BearingGeometry, check_value
 from ._slip import catmull_rom
 
-KINDS = {"none": 0, "outer": 1, "inner": 2, "ball": 3, "extended_outer": 4, "extended_inner": 5}
+INCH = 25.4e-3  # m
+
+
+@dataclasses.dataclass(frozen=True)
+class FaultKind:
+    """One fault kind: the one place its code, race and defaults are written.
+
+    Attributes:
+        code: the integer stored in `LocalizedFault.kind` (a runtime value: one
+            compiled program serves every kind).
+        name: the name `fault`, the CLI (``--fault``) and dataset specs take.
+        race: where the fault sits: ``"outer"``, ``"inner"``, ``"ball"`` (rolling
+            element) or ``""`` (none).
+        extended: a rough arc of the race (Sawalhi & Randall Part II), not a slot.
+        width: default slot width 2x [m] (localized kinds), the `DEFAULT_FAULT_WIDTH`
+            of the CLI and of dataset specs; 0 for extended kinds, see ``arc``.
+        arc: extended kinds: default arc as a fraction of the race circumference [-].
+        depth: default physical depth [m] (extended: peak roughness depth).
+        source: where the defaults come from.
+    """
+
+    code: int
+    name: str
+    race: str
+    extended: bool
+    width: float
+    arc: float
+    depth: float
+    source: str
+
+    def default_width(self, geometry: BearingGeometry | None = None) -> float:
+        """Default width [m]: the slot width, or for an extended kind ``arc`` of the
+        race circumference of ``geometry`` (required then)."""
+        if not self.extended:
+            return self.width
+        if geometry is None:
+            raise ParameterError(f"the default width of {self.name!r} needs the bearing geometry")
+        r = geometry.r_inner if self.race == "inner" else geometry.r_outer
+        return float(2 * np.pi * float(np.asarray(r)) * self.arc)
+
+
+_CWRU = "[S] CWRU's 0.007 in EDM size; depth [A] the seed's notch"
+_SEED = "[S] the seed's 0.5 mm notch (s5)"
+_ROUGH = "[A] 1/8 of the race circumference, 5 um peak roughness"
+# fmt: off
+#: Every fault kind, by name. Units: width and depth [m], arc [-] (fraction of the race).
+KIND_TABLE: dict[str, FaultKind] = {k.name: k for k in (
+    #        code name              race     extended width         arc    depth   source
+    FaultKind(0,  "none",           "",      False,   0.0,          0.0,   0.5e-3, "healthy"),
+    FaultKind(1,  "outer",          "outer", False,   0.007 * INCH, 0.0,   0.5e-3, _CWRU),
+    FaultKind(2,  "inner",          "inner", False,   0.007 * INCH, 0.0,   0.5e-3, _CWRU),
+    FaultKind(3,  "ball",           "ball",  False,   0.5e-3,       0.0,   0.5e-3, _SEED),
+    FaultKind(4,  "extended_outer", "outer", True,    0.0,          1 / 8, 5e-6,   _ROUGH),
+    FaultKind(5,  "extended_inner", "inner", True,    0.0,          1 / 8, 5e-6,   _ROUGH),
+)}
+# fmt: on
+#: Fault kind name -> code (`LocalizedFault.kind`).
+KINDS = {k.name: k.code for k in KIND_TABLE.values()}
+#: Codes of the extended (rough-arc) kinds.
+EXTENDED_CODES = tuple(k.code for k in KIND_TABLE.values() if k.extended)
 #: Knots of the random roughness profile of an extended fault.
 ROUGHNESS_KNOTS = 512  # ~24 um apart over 1/8 of a UNSW inner race: asperity scale
 
@@ -88,13 +148,15 @@ def fault(
     seed: int = 0,
     roughness_knots: int | None = None,
 ) -> LocalizedFault:
-    """Build one localized fault.
+    """Build one localized fault (or a healthy one: kind ``none`` or width 0).
 
     Args:
-        kind: ``none``, ``outer``, ``inner`` or ``ball``.
-        width: slot width 2x [m].
-        depth: physical slot depth [m] (default 0.5 mm, the seed's notch); for an
-            extended fault the peak roughness depth (default 5 um [A]).
+        kind: a name of `KIND_TABLE`: ``none``, ``outer``, ``inner``, ``ball``,
+            ``extended_outer`` or ``extended_inner`` (a rough arc of the race).
+        width: slot width 2x [m] (extended: arc length of the rough region); the
+            defaults by kind are in `KIND_TABLE` (``jaxgear.DEFAULT_FAULT_WIDTH``).
+        depth: physical slot depth [m]; default by kind from `KIND_TABLE` (0.5 mm,
+            the seed's notch; extended: peak roughness depth 5 um [A]).
         angle: see `LocalizedFault`; default -pi/2 (bottom) for the outer race, 0
             otherwise.
         ball, edge, equal_depths: see `LocalizedFault`.
@@ -102,18 +164,19 @@ def fault(
         roughness_knots: knots of the roughness profile (default `ROUGHNESS_KNOTS` for
             extended faults, 0 otherwise); give every fault of a vmapped batch the same.
     """
-    if kind not in KINDS:
+    if kind not in KIND_TABLE:
         raise ParameterError(f"unknown fault kind {kind!r}; use one of {', '.join(KINDS)}")
+    spec = KIND_TABLE[kind]
     if depth is None:
-        depth = 5e-6 if kind.startswith("extended") else 0.5e-3
+        depth = spec.depth
     check_value("fault width", width, nonneg=True)
     check_value("fault depth", depth, nonneg=True)
     check_value("fault edge", edge, positive=True)
     if not 0 < edge <= 1:
         raise ParameterError(f"fault edge must be in (0, 1], got {edge}")
     if angle is None:
-        angle = -np.pi / 2 if kind in ("outer", "extended_outer") else 0.0
-    extended = kind.startswith("extended")
+        angle = -np.pi / 2 if spec.race == "outer" else 0.0
+    extended = spec.extended
     if roughness_knots is None:
         roughness_knots = ROUGHNESS_KNOTS if extended else 0
     rough = np.random.default_rng(seed).uniform(0.0, 1.0, (1, int(roughness_knots)))
@@ -136,12 +199,13 @@ def validate_fault(f: LocalizedFault, g: BearingGeometry, where: str = "fault") 
         ball = np.asarray(f.ball)
     except Exception:
         return
-    if np.any((kind < 0) | (kind > 5)):
-        raise ParameterError(f"{where}.kind must be 0..5 ({', '.join(KINDS)}), got {kind}")
+    top = max(KINDS.values())
+    if np.any((kind < 0) | (kind > top)):
+        raise ParameterError(f"{where}.kind must be 0..{top} ({', '.join(KINDS)}), got {kind}")
     check_value(f"{where}.width", width, nonneg=True)
     check_value(f"{where}.depth", f.depth, nonneg=True)
     db = float(np.asarray(g.d_ball))
-    extended = kind >= 4
+    extended = np.isin(kind, EXTENDED_CODES)
     if np.any(extended) and np.asarray(f.roughness).shape[-1] < 4:
         raise ParameterError(f"{where}: an extended fault needs roughness knots (>= 4)")
     if np.any(extended & (width >= np.pi * float(np.asarray(g.r_inner)))):

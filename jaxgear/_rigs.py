@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from ._components import Spring, pedestal_block
 from ._errors import ParameterError
+from ._faults import KIND_TABLE
 from ._geometry import bearing
 from ._rig import Operating, Rig
 
@@ -132,9 +133,10 @@ PROVENANCE = {
 
 RIGS = {"cwru": cwru_rig, "mfpt": mfpt_rig}
 
-#: Default slot width 2x [m] by fault kind: race faults take CWRU's 0.007 in EDM size;
-#: the rolling-element fault takes the seed's 0.5 mm notch (s5), the paper's case.
-DEFAULT_FAULT_WIDTH = {"outer": 0.007 * 25.4e-3, "inner": 0.007 * 25.4e-3, "ball": 0.5e-3}
+#: Default slot width 2x [m] by localized fault kind, from `_faults.KIND_TABLE`: race
+#: faults take CWRU's 0.007 in EDM size; the rolling-element fault takes the seed's
+#: 0.5 mm notch (s5), the paper's case. (Extended kinds: `FaultKind.default_width`.)
+DEFAULT_FAULT_WIDTH = {k.name: k.width for k in KIND_TABLE.values() if k.width > 0}
 
 
 def rig(name: str = "unsw") -> Rig:

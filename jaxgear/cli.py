@@ -49,11 +49,14 @@ def _parser() -> argparse.ArgumentParser:
         metavar="PATH=VALUE",
         help="override one parameter, e.g. blocks.de.geometry.kb=9e9 (repeatable)",
     )
+    from ._faults import KINDS  # the fault-kind table: every kind it lists
+
     s.add_argument(
         "--fault",
         default="ball",
-        choices=["none", "outer", "inner", "ball"],
-        help="localized fault on the sensor's bearing (default: ball, the paper's case)",
+        choices=list(KINDS),
+        help="fault on the sensor's bearing (default: ball, the paper's case; extended_*: "
+        "a rough arc of 1/8 of the race)",
     )
     s.add_argument(
         "--fault-width-mm",
@@ -140,6 +143,7 @@ def _build_rig(a):
     import equinox as eqx
 
     import jaxgear as jg
+    from jaxgear._faults import KIND_TABLE
     from jaxgear._loaders import check_number
     from jaxgear._params import load_config, parse_assignment, set_path
     from jaxgear._rig import sensor_block
@@ -168,15 +172,11 @@ def _build_rig(a):
     if a.shaft_hz is not None:
         rig = set_path(rig, "operating.shaft_hz", a.shaft_hz)
     if a.fault != "none" or a.fault_width_mm is not None:
-        width = jg.DEFAULT_FAULT_WIDTH.get(a.fault, 0.0)
-        if a.fault.startswith("extended"):  # one eighth of the race circumference
-            g = rig.blocks[block].geometry
-            r = g.r_inner if a.fault == "extended_inner" else g.r_outer
-            width = float(2 * 3.141592653589793 * r / 8)
+        kind = KIND_TABLE[a.fault]
+        width = kind.default_width(rig.blocks[block].geometry)
         width = a.fault_width_mm * 1e-3 if a.fault_width_mm is not None else width
         # an outer-race fault sits at the centre of the load zone, as in the CWRU @6 records
-        outer = a.fault in ("outer", "extended_outer")
-        angle = jg.load_zone_angle(rig, block) if outer else None
+        angle = jg.load_zone_angle(rig, block) if kind.race == "outer" else None
         rig = jg.with_fault(rig, block, jg.fault(a.fault, width, angle=angle, seed=a.seed))
     for text in a.set:
         rig = set_path(rig, *parse_assignment(text))
