@@ -153,6 +153,48 @@ def test_notebooks_and_benchmarks_use_public_names(path):
     assert not found, f"{_rel(path)} uses private names: " + "; ".join(found)
 
 
+# jaxgear's layers, lowest first (ARCHITECTURE.md): a module imports only from its own
+# layer or the ones before it. Modules not listed are not checked.
+LAYERS = (
+    # element laws
+    ("_errors", "_geometry", "_kinematics", "_contact", "_slip", "_faults", "_mesh",
+     "_mesh_stiffness", "_excitation"),
+    ("_components", "_rig", "_params"),  # components and assembly
+    ("_model",),  # the compiled model
+    ("_simulate", "_solver", "_batch", "_xla"),  # simulation
+    ("_rigs", "_unsw"),  # built-in rigs
+    ("_loaders", "_spectra", "_kurtogram", "_drs", "_diagnostics", "_plot"),  # diagnostics
+    ("_dataset", "_dataset_cli"),  # datasets
+    ("_reference", "testing"),  # the test oracle
+    ("cli", "__init__"),  # entry points
+)  # fmt: skip
+# (importer, imported) pairs allowed against the order, with the reason
+UPWARD_EXCEPTIONS = {
+    ("_params", "_rigs"),  # `to_toml` / `load_config` read the rigs' provenance and builders
+    ("_params", "_unsw"),  # the UNSW provenance table (inside `provenance`)
+}
+
+
+def test_jaxgear_layers_import_downwards():
+    layer = {m: i for i, names in enumerate(LAYERS) for m in names}
+    bad = []
+    for path in sorted(REPO.glob("jaxgear/*.py")):
+        me = path.stem
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.ImportFrom) or not node.module:
+                continue
+            if node.level == 1:
+                dep = node.module.split(".")[0]
+            elif node.module.startswith("jaxgear."):
+                dep = node.module.split(".")[1]
+            else:
+                continue
+            if me in layer and dep in layer and layer[dep] > layer[me]:
+                if (me, dep) not in UPWARD_EXCEPTIONS:
+                    bad.append(f"{me} -> {dep} (line {node.lineno})")
+    assert not bad, "imports against the layer order: " + "; ".join(bad)
+
+
 def _module_level_imports(tree: ast.Module):
     """Import statements executed when the module is imported (not inside a function)."""
     todo = list(tree.body)
