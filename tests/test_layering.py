@@ -30,14 +30,12 @@ ALLOWED_PRIVATE = {
     # times the dataset pipeline's stages one by one (`_Program.compile/compute`,
     # `_create_store`): no public API exposes them
     "benchmarks/dataset.py",
-    # step-size study: re-runs the solver loop itself (`_simulate._decimate`)
+    # step-size study: re-runs the solver loop itself (`_simulate._decimate`; `RK4` is
+    # public as `jaxgear.RK4`)
     "benchmarks/convergence.py",
-    # performance scripts: being switched by their owner (perf_profile times element
-    # laws one by one, which stay internal)
-    "benchmarks/perf_forward.py",
-    "benchmarks/perf_gradient.py",
+    # performance scripts, being switched by their owner: the oracle is public as
+    # `jaxgear.testing`, `draw_excitation`, `KNOTS_PER_REV` and `RK4` as `jaxgear.*`
     "benchmarks/perf_numba.py",
-    "benchmarks/perf_precision.py",
     "benchmarks/perf_profile.py",
     "benchmarks/perf_reference.py",
 }
