@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -22,7 +23,14 @@ def add_parser(sub) -> None:
             "--no-excitation. CWRU/MFPT records in g are converted to m/s^2."
         ),
     )
-    p.add_argument("measured", help="recording (.mat CWRU/MFPT, .npz, .npy, .csv, .wav)")
+    p.add_argument(
+        "measured",
+        nargs="+",
+        help=(
+            "recording(s) (.mat CWRU/MFPT, .npz, .npy, .csv, .wav); several: one fit to all, "
+            "sharing the parameters (the first is the one --out writes)"
+        ),
+    )
     p.add_argument("--rig", help="built-in rig (default: cwru for CWRU files, mfpt, else unsw)")
     p.add_argument("--config", help="starting parameters (TOML, as 'jaxgear params' prints)")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE")
@@ -36,6 +44,22 @@ def add_parser(sub) -> None:
         help="fault on the sensor's bearing during the record (default none)",
     )
     p.add_argument("--fault-width-mm", type=float, default=None, help="fault width [mm]")
+    p.add_argument(
+        "--fault-of",
+        action="append",
+        default=[],
+        metavar="FILE=KIND[:WIDTH]",
+        help=(
+            "a recording's known fault on the sensor's bearing: KIND outer/inner/ball, "
+            "WIDTH the slot width [m] (default the rig's, 0.1778e-3 for races); FILE as "
+            "given or its base name; repeatable"
+        ),
+    )
+    p.add_argument(
+        "--fit-fault-width",
+        action="store_true",
+        help="also fit the slot width of the --fault-of records (one width, shared)",
+    )
     p.add_argument("--bearing", help="catalogue bearing for the sensor's block")
     p.add_argument(
         "--params",
@@ -94,43 +118,101 @@ def _pair(text: str, what: str) -> tuple[float, float]:
     return lo, hi
 
 
-def _run(a) -> None:
-
-    import jaxgear as jg
+def _parse_faults(a) -> dict:
+    """--fault-of FILE=KIND[:WIDTH] -> {index of the measured file: (kind, width or None)}."""
     from jaxgear import ParameterError
-    from jaxgear._params import get_path
-    from jaxgear._simulate import make_plan
-    from jaxgear.cli import _build_rig, _say
 
-    from . import fit, make_target, param_space
-    from ._excite import calibrate_excitation, with_excitation
+    out = {}
+    for text in a.fault_of:
+        file, eq, spec = text.rpartition("=")
+        if not eq or not file or not spec:
+            raise ParameterError(f"--fault-of expects FILE=KIND[:WIDTH], got {text!r}")
+        hits = [i for i, m in enumerate(a.measured) if file in (m, os.path.basename(m))]
+        if len(hits) != 1:
+            why = "matches none" if not hits else "matches several"
+            raise ParameterError(
+                f"--fault-of {text!r}: {file!r} {why} of the recordings ({', '.join(a.measured)})"
+            )
+        kind, colon, width = spec.partition(":")
+        if kind not in ("outer", "inner", "ball"):
+            raise ParameterError(f"--fault-of {text!r}: KIND must be outer, inner or ball")
+        w = None
+        if colon:
+            try:
+                w = float(width)
+            except ValueError:
+                w = math.nan
+            if not (math.isfinite(w) and w > 0):
+                raise ParameterError(f"--fault-of {text!r}: WIDTH must be a positive number [m]")
+        if hits[0] in out:
+            raise ParameterError(f"--fault-of: {file!r} given twice")
+        out[hits[0]] = (kind, w)
+    if a.fit_fault_width and not out:
+        raise ParameterError("--fit-fault-width needs a --fault-of record")
+    return out
+
+
+def _record_rig(a, rec, fault, several: bool):
+    """The rig of one recording: its speed, and its known fault (--fault-of; with
+    several recordings, those without one are healthy)."""
+    from jaxgear.cli import _build_rig
+
+    b = argparse.Namespace(**vars(a))
+    b.shaft_hz = a.shaft_hz if a.shaft_hz is not None else (rec.shaft_hz or None)
+    if fault is not None:
+        b.fault, b.fault_width_mm = fault[0], None if fault[1] is None else fault[1] * 1e3
+    elif several:
+        b.fault, b.fault_width_mm = "none", None
+    return _build_rig(b)[0]
+
+
+def _run(a) -> None:
+    import jaxgear as jg
+    from jaxgear import ParameterError, get_path, make_plan
+    from jaxgear.cli import _say
+
+    from . import calibrate_excitation, fit, make_target, param_space, with_excitation
 
     _check_options(a)
-    rec = jg.load_recording(a.measured, channel=a.channel, fs=a.fs)
-    scale = G if rec.meta.get("format") in ("cwru", "mfpt") else 1.0
-    x = rec.signal * scale
-    if a.rig is None:
-        a.rig = {"cwru": "cwru", "mfpt": "mfpt"}.get(rec.meta.get("format"), "unsw")
-    if a.shaft_hz is None and rec.shaft_hz:
-        a.shaft_hz = float(rec.shaft_hz)
-    rig, _ = _build_rig(a)
+    faults = _parse_faults(a)
+    if len(a.measured) > 1 and a.checkpoint:
+        raise ParameterError("--checkpoint fits one recording; drop it for several")
     band = _pair(a.band, "--band") if a.band else None
     try:
         nperseg = tuple(int(v) for v in a.nperseg.split(","))
     except ValueError:
         raise ParameterError(f"--nperseg expects integers, got {a.nperseg!r}") from None
-    target = make_target(
-        x, rec.fs, band=band, nperseg=nperseg, free_gain=a.free_gain, noise_std=a.noise
-    )
-    # bad sizes fail before compiling or simulating
-    plan, _ = make_plan(a.duration, rec.fs, channels=(rig.sensor,))
-    need = max(target.nperseg)
-    if plan.n_out < need:
-        raise ParameterError(
-            f"--duration {a.duration:g} s gives {plan.n_out} samples at {rec.fs:g} Hz, fewer "
-            f"than the Welch segment (--nperseg {need}): use --duration >= "
-            f"{need / rec.fs:.3g} or a smaller --nperseg"
+    recs, xs, rigs, targets = [], [], [], []
+    rig_name = a.rig
+    for k, path in enumerate(a.measured):
+        rec = jg.load_recording(path, channel=a.channel, fs=a.fs)
+        scale = G if rec.meta.get("format") in ("cwru", "mfpt") else 1.0
+        x = rec.signal * scale
+        if rig_name is None:
+            rig_name = {"cwru": "cwru", "mfpt": "mfpt"}.get(rec.meta.get("format"), "unsw")
+        a.rig = rig_name
+        if len(a.measured) == 1 and a.shaft_hz is None and rec.shaft_hz:
+            a.shaft_hz = float(rec.shaft_hz)
+        rig = _record_rig(a, rec, faults.get(k), len(a.measured) > 1)
+        b = band
+        if b is not None and len(a.measured) > 1 and b[1] > rec.fs / 2:
+            b = (b[0], 0.45 * rec.fs)  # a lower-rate record: its band ends below fs/2
+        target = make_target(
+            x, rec.fs, band=b, nperseg=nperseg, free_gain=a.free_gain, noise_std=a.noise
         )
+        # bad sizes fail before compiling or simulating
+        plan, _ = make_plan(a.duration, rec.fs, channels=(rig.sensor,))
+        need = max(target.nperseg)
+        if plan.n_out < need:
+            raise ParameterError(
+                f"--duration {a.duration:g} s gives {plan.n_out} samples at {rec.fs:g} Hz, "
+                f"fewer than the Welch segment (--nperseg {need}): use --duration >= "
+                f"{need / rec.fs:.3g} or a smaller --nperseg"
+            )
+        recs.append(rec)
+        xs.append(x)
+        rigs.append(rig)
+        targets.append(target)
     paths = None
     if a.params is not None:
         paths = [p.strip() for p in a.params.split(",")]
@@ -139,21 +221,33 @@ def _run(a) -> None:
         if not all(paths):
             raise ParameterError(f"--params {a.params!r} has an empty name")
     for p in paths or ():
-        get_path(rig, p)  # an unknown name fails here, before any simulation
-    if not a.no_excitation and rig.operating.force_band == 0:
-        rig = with_excitation(rig, band=0.45 * rec.fs)
-        _say("jaxgear: calibrating the broadband excitation level (one simulation)")
-        rig = calibrate_excitation(rig, target, duration=a.duration, seed=a.seed)
-    space = param_space(rig, paths)
+        get_path(rigs[0], p.partition("@")[0])  # an unknown name fails here, before any work
+    for k, (rig, rec, target) in enumerate(zip(rigs, recs, targets)):
+        if not a.no_excitation and rig.operating.force_band == 0:
+            rig = with_excitation(rig, band=0.45 * rec.fs)
+            _say("jaxgear: calibrating the broadband excitation level (one simulation)")
+            rigs[k] = calibrate_excitation(rig, target, duration=a.duration, seed=a.seed)
+    several = len(rigs) > 1
+    if a.fit_fault_width:
+        block = rigs[0].sensor.split(".")[0]
+        if paths is None:
+            paths = list(param_space(rigs).paths)
+        paths.append(f"blocks.{block}.fault.width")
+    space = param_space(rigs if several else rigs[0], paths)
+    what = ", ".join(
+        f"{os.path.basename(m)}" + (f" ({faults[k][0]} fault)" if k in faults else "")
+        for k, m in enumerate(a.measured)
+    )
+    secs = ", ".join(f"{r.signal.size / r.fs:.2f} s at {r.fs:g} Hz" for r in recs)
     _say(
-        f"jaxgear: fitting {space.size} parameters of rig {rig.name!r} to {a.measured} "
-        f"({rec.signal.size / rec.fs:.2f} s at {rec.fs:g} Hz), band {target.band[0]:g}-"
-        f"{target.band[1]:g} Hz, {a.method}, {a.seeds} seeds x {a.duration:g} s per step"
+        f"jaxgear: fitting {space.size} parameters of rig {rigs[0].name!r} to {what} "
+        f"({secs}), band {targets[0].band[0]:g}-{targets[0].band[1]:g} Hz, {a.method}, "
+        f"{a.seeds} seeds x {a.duration:g} s per step"
         + (f", {a.restarts} restart(s)" if a.restarts else "")
     )
     res = fit(
-        rig,
-        target,
+        rigs if several else rigs[0],
+        targets if several else targets[0],
         space=space,
         method=a.method,
         steps=a.steps,
@@ -172,6 +266,9 @@ def _run(a) -> None:
         f"(rms {res.initial_loss**0.5:.2f} -> {res.final_loss**0.5:.2f} dB) in "
         f"{res.wall_s:.0f} s"
     )
+    if several:
+        for m, l0, l1 in zip(a.measured, res.record_losses["initial"], res.record_losses["final"]):
+            _say(f"  {os.path.basename(m)}: rms {l0**0.5:.2f} -> {l1**0.5:.2f} dB")
     for i, p in enumerate(res.paths):
         spread = f"  spread {100 * res.spread[i]:.3g} %" if res.restarts else ""
         _say(
@@ -189,7 +286,7 @@ def _run(a) -> None:
         )
     written: list = []  # (temporary, final): renamed only when everything succeeded
     try:
-        _write_outputs(a, rec, x, rig, target, res, written)
+        _write_outputs(a, recs, xs, rigs, targets, res, written, faults)
     except BaseException:
         for tmp, _ in written:
             if os.path.exists(tmp):
@@ -200,42 +297,54 @@ def _run(a) -> None:
         _say(f"jaxgear: wrote {final}")
 
 
-def _write_outputs(a, rec, x, rig, target, res, written) -> None:
+def _write_outputs(a, recs, xs, rigs, targets, res, written, faults) -> None:
     import time
 
+    import equinox as eqx
     import jax
     import jax.numpy as jnp
     import numpy as np
 
     import jaxgear as jg
-    from jaxgear._params import to_toml
-    from jaxgear._simulate import make_plan, run
     from jaxgear.cli import _say
 
     from ._plot import plot_fit
 
+    rec, x, rig, target = recs[0], xs[0], rigs[0], targets[0]
+    names = ", ".join(os.path.basename(m) for m in a.measured)
     tmp = _tmp_name(a.out)
     written.append((tmp, a.out))
     with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(f"# fitted by jaxgear fit to {os.path.basename(a.measured)}: {res.message}\n")
-        fh.write(to_toml(res.rig))
+        fh.write(f"# fitted by jaxgear fit to {names}: {res.message}\n")
+        if len(recs) > 1:
+            fh.write(f"# the rig of the first record, {os.path.basename(a.measured[0])}\n")
+        fh.write(jg.to_toml(res.rig))
     if a.report:
         rep = {
-            "measured": a.measured,
+            "measured": a.measured[0] if len(a.measured) == 1 else list(a.measured),
             "fs": rec.fs,
             "band": list(target.band),
             "nperseg": list(target.nperseg),
             "jaxgear_version": jg.__version__,
             **res.report(),
         }
+        if len(recs) > 1:
+            for k, entry in enumerate(rep["records"]):
+                entry.update(
+                    measured=a.measured[k],
+                    fs=recs[k].fs,
+                    band=list(targets[k].band),
+                    fault=None if k not in faults else faults[k][0],
+                )
         tmp = _tmp_name(a.report)
         written.append((tmp, a.report))
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(rep, fh, indent=1, allow_nan=False)
     if a.plot:
         t0 = time.perf_counter()
-        plan, dt = make_plan(a.duration, rec.fs, channels=(rig.sensor,))
+        plan, dt = jg.make_plan(a.duration, rec.fs, channels=(rig.sensor,))
         keys = jax.random.split(jax.random.key(a.seed + 12345), a.seeds)
+        run = eqx.filter_jit(jg.trajectory)
         sims = []
         for r in (rig, res.rig):
             acc = [np.asarray(run(r, k, jnp.asarray(dt), plan)[0][:, 0]) for k in keys]
@@ -251,7 +360,7 @@ def _write_outputs(a, rec, x, rig, target, res, written) -> None:
             tmp,
             band=target.band,
             nperseg=target.nperseg[0],
-            title=f"{rig.name} fitted to {a.measured}",
+            title=f"{rig.name} fitted to {os.path.basename(a.measured[0])}",
         )
         _say(f"jaxgear: plotted ({time.perf_counter() - t0:.0f} s)")
 

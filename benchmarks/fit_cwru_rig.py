@@ -1,0 +1,249 @@
+"""Regenerate the shipped fitted CWRU rig (jaxgear/data/cwru_fitted.toml).
+
+    python benchmarks/fit_cwru_rig.py --data ../shared/data
+
+One fit to three records at once (issue 14 item 4), sharing the drive-end block's
+structure: the healthy 48 kHz record 97 (DE, band 0.5-20 kHz, Welch 1024 = 47 Hz
+bins), and the 12 kHz records 105 (inner race) and 130 (outer race @6) of the
+known 0.007 in EDM faults (band 0.5-5.4 kHz, Welch 256 = 47 Hz bins), whose rigs
+carry that fault; the slot width (one, shared by both fault records) is fitted too,
+from 0.007 in = 0.178 mm. Each record has its own excitation level
+(``operating.force_psd@k``, calibrated first) and its own speed (in the file).
+``--records 97`` fits the healthy record alone.
+
+Then, on fresh slip seeds: the rms log-PSD misfit of each record, and for the fault
+records 105, 130, 209 and 234 (0.021 in: the known size) `jaxgear.diagnose` of a
+simulation with the fitted rig beside the measured record (verdict, kurtogram band,
+fault-family score: issue 14's targets). Writes the fitted rig of record 97 (the
+healthy rig, excitation on) to ``--out`` and the report to ``--json``.
+
+Cost: short simulated durations (``--durations``) and ``--dt 6e-6`` (the CI step; at
+5.2 us the healthy PSD in the band is within 0.01 dB of the default step's).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+import sys
+import time
+
+import jaxgear as jg
+
+jg.use_recommended_xla_flags()  # before any JAX computation: ~10x faster on CPU
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import identification as idf  # noqa: E402
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+G = 9.80665  # CWRU records are in g
+INCH = 25.4e-3
+FILES = {
+    "97": ("normal_0_97.mat", None, None),
+    "105": ("12k_Drive_End_IR007_0_105.mat", "inner", 0.007),
+    "130": ("12k_Drive_End_OR007@6_0_130.mat", "outer", 0.007),
+    "209": ("12k_Drive_End_IR021_0_209.mat", "inner", 0.021),
+    "234": ("12k_Drive_End_OR021@6_0_234.mat", "outer", 0.021),
+}
+#: DE block parameters fitted (shared); the FE block barely reaches the DE sensor.
+PATHS = [f"blocks.de.{f}" for f in jg.FITTABLE]
+
+
+def _rig_for(base, rec, kind, width):
+    r = jg.set_path(base, "operating.shaft_hz", float(rec.shaft_hz))
+    if kind is not None:
+        angle = jg.load_zone_angle(r, "de") if kind == "outer" else None
+        r = jg.with_fault(r, "de", jg.fault(kind, width, angle=angle))
+    return r
+
+
+def _settings(fs):
+    """Band and Welch length of a record: 47 Hz bins at either rate."""
+    return ((500.0, 20000.0), 1024) if fs > 24000 else ((500.0, 5400.0), 256)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
+    ap.add_argument("--records", default="97,105,130", help="fitted records (97 first)")
+    ap.add_argument("--durations", default="0.05,0.08", help="s per seed: 48 kHz, 12 kHz")
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--steps", type=int, default=8)
+    ap.add_argument("--dt", type=float, default=6e-6)
+    ap.add_argument("--no-width", action="store_true", help="keep the slot width fixed")
+    ap.add_argument("--check-s", type=float, default=0.5, help="s per fresh seed, PSD misfit")
+    ap.add_argument("--predict-s", type=float, default=1.0, help="s simulated for diagnose")
+    ap.add_argument("--predict", default="105,130,209,234")
+    ap.add_argument("--out", default=str(REPO / "jaxgear" / "data" / "cwru_fitted.toml"))
+    ap.add_argument("--json", default=str(REPO / "docs" / "fit_cwru_rig.json"))
+    a = ap.parse_args()
+    data = pathlib.Path(a.data) / "cwru"
+    names = a.records.split(",")
+    if names[0] != "97":
+        sys.exit("--records must start with 97 (the healthy record, the rig shipped)")
+    d48, d12 = (float(v) for v in a.durations.split(","))
+    t_all = time.perf_counter()
+
+    base = jg.rig("cwru")
+    rigs, targets, recs, durations = [], [], {}, []
+    for n in names:
+        file, kind, size = FILES[n]
+        rec = jg.load_recording(data / file, channel="DE")
+        recs[n] = rec
+        band, nps = _settings(rec.fs)
+        target = idf.make_target(rec.signal * G, rec.fs, band=band, nperseg=nps)
+        d = d48 if rec.fs > 24000 else d12
+        r = _rig_for(base, rec, kind, None if size is None else size * INCH)
+        r = idf.with_excitation(r, 0.45 * rec.fs)
+        r = idf.calibrate_excitation(r, target, duration=d, dt=a.dt)
+        rigs.append(r)
+        targets.append(target)
+        durations.append(d)
+    several = len(rigs) > 1
+    paths = list(PATHS)
+    if several:
+        paths += [f"operating.force_psd@{k}" for k in range(len(rigs))]
+        if not a.no_width:
+            paths.append("blocks.de.fault.width")
+    else:
+        paths.append("operating.force_psd")
+    space = idf.param_space(rigs if several else rigs[0], paths)
+    print(f"fitting {space.size} parameters to records {', '.join(names)}", file=sys.stderr)
+    t0 = time.perf_counter()
+    res = idf.fit(
+        rigs if several else rigs[0],
+        targets if several else targets[0],
+        space=space,
+        steps=a.steps,
+        duration=durations if several else durations[0],
+        seeds=a.seeds,
+        dt=a.dt,
+        progress=True,
+    )
+    fit_s = time.perf_counter() - t0
+    print(f"{res.message} ({fit_s:.0f} s)", file=sys.stderr)
+    fitted = res.rigs if several else [res.rig]
+    width = None
+    if "blocks.de.fault.width" in res.paths:
+        width = float(res.fitted[res.paths.index("blocks.de.fault.width")])
+
+    # the shipped file: record 97's fitted rig (healthy, excitation on)
+    header = (
+        "# CWRU rig fitted by benchmarks/fit_cwru_rig.py to ../shared/data/cwru records "
+        f"{', '.join(names)} (DE)\n# {res.message}\n# report: docs/fit_cwru_rig.json; "
+        "load with jaxgear.rig('cwru', fitted=True)\n"
+    )
+    pathlib.Path(a.out).write_text(header + jg.to_toml(fitted[0]))
+
+    # fresh seeds: rms log-PSD misfit per fitted record (seeds 1000+)
+    misfit = {}
+    for k, n in enumerate(names):
+        rec, t = recs[n], targets[k]
+        sims = np.stack(
+            [
+                jg.simulate(fitted[k], duration=a.check_s, fs=rec.fs, dt=a.dt, seed=1000 + s).accel
+                for s in range(a.seeds)
+            ]
+        )
+        start = np.stack(
+            [
+                jg.simulate(rigs[k], duration=a.check_s, fs=rec.fs, dt=a.dt, seed=1000 + s).accel
+                for s in range(a.seeds)
+            ]
+        )
+        x = rec.signal * G
+        before = idf.log_psd_distance(start, x, rec.fs, t.band, t.nperseg[0])
+        after = idf.log_psd_distance(sims, x, rec.fs, t.band, t.nperseg[0])
+        misfit[n] = {
+            "band_hz": list(t.band),
+            "nperseg": t.nperseg[0],
+            "resolution_hz": rec.fs / t.nperseg[0],
+            "rms_db_start": math.sqrt(before),
+            "rms_db_fitted": math.sqrt(after),
+        }
+        print(f"record {n}: rms misfit {before**0.5:.2f} -> {after**0.5:.2f} dB", file=sys.stderr)
+
+    # predictions beside the measured fault records
+    healthy = fitted[0]
+    geometry = healthy.blocks["de"].geometry
+    preds = {}
+    for n in a.predict.split(","):
+        file, kind, size = FILES[n]
+        rec = recs.get(n) or jg.load_recording(data / file, channel="DE")
+        w = size * INCH
+        if width is not None and size == 0.007:
+            w = width  # the fitted 0.007 in slot
+        if n in names:
+            r = fitted[names.index(n)]
+        else:  # another size: the healthy fit's structure and a 12 kHz record's level
+            r = _rig_for(healthy, rec, kind, w)
+            ref = next((fitted[i] for i, m in enumerate(names) if FILES[m][1] == kind), None)
+            if ref is not None:
+                r = jg.set_path(r, "operating.force_psd", float(ref.operating.force_psd))
+                r = jg.set_path(r, "operating.force_band", float(ref.operating.force_band))
+        sim = jg.simulate(r, duration=a.predict_s, fs=rec.fs, dt=a.dt, seed=5)
+        shaft = float(rec.shaft_hz)
+        dm = jg.diagnose(rec.signal * G, rec.fs, geometry, shaft)
+        ds = jg.diagnose(sim.accel, sim.fs, geometry, shaft)
+        lo, hi = max(dm.band_hz[0], ds.band_hz[0]), min(dm.band_hz[1], ds.band_hz[1])
+        preds[n] = {
+            "record": file,
+            "fault": kind,
+            "width_m": w,
+            "fitted_record": n in names,
+            "measured": {"verdict": dm.verdict, "band_hz": dm.band_hz, "scores": dm.scores},
+            "simulated": {"verdict": ds.verdict, "band_hz": ds.band_hz, "scores": ds.scores},
+            "verdict_right": ds.verdict == kind,
+            "band_overlap_hz": max(0.0, hi - lo),
+            "family_score_gap_db": ds.scores[kind] - dm.scores[kind],
+            "family_within_6db": abs(ds.scores[kind] - dm.scores[kind]) <= 6.0,
+        }
+        print(
+            f"record {n}: verdict {ds.verdict} (measured {dm.verdict}), {kind} score "
+            f"{ds.scores[kind]:.1f} vs {dm.scores[kind]:.1f} dB",
+            file=sys.stderr,
+        )
+
+    edm = 0.007 * INCH
+    out = {
+        "case": "CWRU rig fitted to records " + ", ".join(names) + " at once (DE)",
+        "command": "python benchmarks/fit_cwru_rig.py " + " ".join(sys.argv[1:]),
+        "settings": {
+            "records": names,
+            "durations_s": durations,
+            "seeds": a.seeds,
+            "steps": a.steps,
+            "dt": a.dt,
+            "check_s": a.check_s,
+            "predict_s": a.predict_s,
+            "machine": "2 CPU cores shared with other jobs",
+        },
+        "fit_wall_s": round(fit_s, 1),
+        "total_wall_s": round(time.perf_counter() - t_all, 1),
+        "converged": res.converged,
+        "message": res.message,
+        "fault_width": None
+        if width is None
+        else {
+            "fitted_m": width,
+            "edm_m": edm,
+            "error": width / edm - 1,
+            "within_30pct": abs(width / edm - 1) <= 0.3,
+        },
+        "misfit_fresh_seeds": misfit,
+        "predictions": preds,
+        "fit": res.report(),
+    }
+    pathlib.Path(a.json).write_text(json.dumps(out, indent=1, allow_nan=False) + "\n")
+    print(json.dumps({k: out[k] for k in ("fit_wall_s", "fault_width", "misfit_fresh_seeds")}))
+
+
+if __name__ == "__main__":
+    main()
