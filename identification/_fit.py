@@ -24,6 +24,12 @@ last step taken (its actual change), for optx-* optimistix's own Cauchy test wit
 ``rtol=ftol, atol=xtol``. Otherwise it stops at ``steps`` with ``converged=False``
 and the reason.
 
+**Several records** (``fit([rig_a, rig_b], [target_a, target_b], space=...)``, e.g.
+a healthy record and records of known faults): the residual vectors of the records
+end to end, so the objective is the sum of their losses; record k > 0 draws its slips
+from the fixed keys folded with k. `ParamSpace.records` says which parameters each
+record shares (a fault's slot width only the fault records').
+
 At a converged point, the Laplace (Gauss-Newton) covariance of the parameters and
 an identifiability report come from the Jacobian of the residuals; at any other
 point every status is 'not converged'. ``restarts`` refits from further perturbed

@@ -39,7 +39,9 @@ def _parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="simulate a rig and write the sensor signal")
     s.add_argument(
-        "--rig", default=None, help="built-in rig: unsw (default), cwru or mfpt; or --config's"
+        "--rig",
+        default=None,
+        help="built-in rig: unsw (default), cwru, mfpt or cwru-fitted; or --config's",
     )
     s.add_argument("--config", help="TOML parameter file (as printed by 'jaxgear params')")
     s.add_argument(
