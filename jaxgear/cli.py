@@ -110,18 +110,7 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="use the nominal speed as is (default: refine it within +-0.5 %%)",
     )
-    g.add_argument(
-        "--speed-range",
-        metavar="RPM_LO,RPM_HI",
-        help="tacho-less speed search range [rpm] when the file states no speed "
-        "(default for CWRU: 1720,1800, the motor's 3 hp to synchronous speed)",
-    )
-    g.add_argument("--whiten", action="store_true", help="cepstrum pre-whitening only")
-    g.add_argument(
-        "--routes",
-        help="signal routes tried, comma-separated from raw, cpw (cepstrum pre-whitening), "
-        "drs (discrete/random separation) (default: raw,drs)",
-    )
+    g.add_argument("--whiten", action="store_true", help="cepstrum pre-whitening first")
     g.add_argument("--json", help="write the diagnosis as JSON")
     g.add_argument("--plot", help="write the kurtogram / PSD / SES figure")
 
@@ -346,57 +335,16 @@ def _diagnose(a) -> None:
             raise jg.ParameterError("no bearing known for this file: give --bearing or --geometry")
         if name != "from-file":
             geometry = jg.bearing(name)
-    for note in rec.meta.get("notes", ()):
-        _say(f"jaxgear: note: {a.file}: {note}")
-    routes = None
-    if a.routes is not None:
-        from jaxgear._diagnostics import ROUTES
-
-        routes = tuple(r.strip() for r in a.routes.split(","))
-        bad = [r for r in routes if r not in ROUTES]
-        if bad or not routes:
-            raise jg.ParameterError(
-                f"--routes: unknown route {bad[0] if bad else a.routes!r}; "
-                f"expected some of {', '.join(ROUTES)}"
-            )
-    speed_range = None
-    if a.speed_range is not None:
-        try:
-            lo, hi = (float(v) for v in a.speed_range.split(","))
-        except ValueError:
-            raise jg.ParameterError(
-                f"--speed-range expects RPM_LO,RPM_HI, got {a.speed_range!r}"
-            ) from None
-        check_number(lo, "--speed-range low")
-        check_number(hi, "--speed-range high")
-        if not lo < hi:
-            raise jg.ParameterError(f"--speed-range needs low < high, got {a.speed_range!r}")
-        speed_range = (lo / 60.0, hi / 60.0)
     shaft = a.shaft_hz if a.shaft_hz is not None else rec.shaft_hz
-    if shaft is None and speed_range is None and rec.meta.get("format") == "cwru":
-        speed_range = (1720.0 / 60.0, 1800.0 / 60.0)  # the CWRU motor, 3 hp to synchronous
-    if shaft is None and speed_range is None:
-        raise jg.ParameterError("no shaft speed in the file: give --shaft-hz or --speed-range")
-    if shaft is not None and not (isinstance(shaft, (int, float)) and shaft > 0):
-        raise jg.ParameterError(f"the file's shaft speed {shaft!r} is unusable: give --shaft-hz")
-    check_record(rec.signal, rec.fs, geometry, shaft or speed_range[1])  # before any work
-    d = diagnose(
-        rec.signal,
-        rec.fs,
-        geometry,
-        shaft,
-        estimate_speed=not a.no_speed_estimate,
-        whiten=a.whiten,
-        speed_range=speed_range,
-        routes=routes,
-    )
     if shaft is None:
-        _say(
-            f"jaxgear: note: shaft speed estimated from the spectrum: {d.speed['rpm']:.1f} rpm "
-            f"(confidence {d.speed['confidence']:.2f})"
-        )
+        raise jg.ParameterError("no shaft speed in the file: give --shaft-hz")
+    if a.shaft_hz is None and not (isinstance(shaft, (int, float)) and shaft > 0):
+        raise jg.ParameterError(f"the file's shaft speed {shaft!r} is unusable: give --shaft-hz")
+    check_record(rec.signal, rec.fs, geometry, shaft)  # before any work
+    d = diagnose(
+        rec.signal, rec.fs, geometry, shaft, estimate_speed=not a.no_speed_estimate, whiten=a.whiten
+    )
     out = {**d.as_dict(), "file": str(a.file), "bearing": geometry.name}
-    out["notes"] = list(rec.meta.get("notes", ()))
     print(
         f"{a.file}: verdict {d.verdict} (margin {d.margin_db:.1f} dB), band "
         f"{d.band_hz[0]:.0f}-{d.band_hz[1]:.0f} Hz, shaft {d.shaft_hz:.3f} Hz; scores "

@@ -81,67 +81,29 @@ def test_loss_spectra_are_differentiable():
         assert np.all(np.isfinite(np.asarray(g))) and float(jnp.max(jnp.abs(g))) > 0
 
 
-LABELS = {  # the file's fault (from its name); the default chain, bearing by end
+EXPECTED = {
     "cwru/12k_Drive_End_IR007_0_105.mat": "inner",
     "cwru/12k_Drive_End_IR021_0_209.mat": "inner",
-    "cwru/12k_Drive_End_IR028_0_3001.mat": "inner",
     "cwru/12k_Drive_End_OR007@6_0_130.mat": "outer",
-    "cwru/12k_Drive_End_OR014@6_0_197.mat": "outer",
     "cwru/12k_Drive_End_OR021@6_0_234.mat": "outer",
-    "cwru/48k_Drive_End_OR007@3_0_148.mat": "outer",
-    "cwru/12k_Drive_End_B007_0_118.mat": "ball",
-    "cwru/12k_Drive_End_B014_0_185.mat": "ball",
-    "cwru/12k_Drive_End_B021_0_222.mat": "ball",
-    "cwru/48k_Drive_End_B021_0_226.mat": "ball",
-    "cwru/12k_Fan_End_IR007_0_278.mat": "inner",
-    "cwru/12k_Fan_End_OR007@12_0_302.mat": "outer",
-    "cwru/12k_Fan_End_B007_0_282.mat": "ball",
     "cwru/normal_0_97.mat": "none",
     "mfpt/InnerRaceFault_vload_3.mat": "inner",
     "mfpt/OuterRaceFault_vload_3.mat": "outer",
 }
-# measured with the default chain (README table): right, except these, which it leaves
-# at ``none`` (no clear family) rather than name a wrong one; 118 shows BPFO (data README)
-UNRESOLVED = {
-    "cwru/12k_Drive_End_IR028_0_3001.mat",
-    "cwru/12k_Drive_End_OR014@6_0_197.mat",
-    "cwru/12k_Fan_End_OR007@12_0_302.mat",
-    "cwru/12k_Fan_End_B007_0_282.mat",
-}
-OTHER_FAULT = {"cwru/12k_Drive_End_B007_0_118.mat": "outer"}
-# known wrong family with the default chain (reported in the README, kept visible):
-# 3001 (inner, 0.028 in) reads ball by 2.1 dB; strict, so a fix shows up as a failure
-KNOWN_WRONG = {"cwru/12k_Drive_End_IR028_0_3001.mat"}
-CWRU_SPEED_RANGE = (1720 / 60, 1800 / 60)
 
 
 def _diagnose_file(path):
-    rec = load(path, channel="FE" if "Fan_End" in str(path) else None)
-    name = "mfpt" if rec.meta["format"] == "mfpt" else "skf6205"
-    g = jg.bearing("skf6203" if "Fan_End" in str(path) else name)
-    return diagnose(rec.signal, rec.fs, g, rec.shaft_hz, speed_range=CWRU_SPEED_RANGE)
+    rec = load(path)
+    g = jg.bearing("mfpt" if rec.meta["format"] == "mfpt" else "skf6205")
+    return diagnose(rec.signal, rec.fs, g, rec.shaft_hz)
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason="known miss (README)"))
-        if n in KNOWN_WRONG
-        else n
-        for n in sorted(LABELS)
-    ],
-)
-def test_measured_records_verdict_and_margin(data_dir, name):
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_measured_records_are_diagnosed_as_documented(data_dir, name):
     d = _diagnose_file(data_dir / name)
-    print(f"{name}: verdict {d.verdict}, margin {d.margin_db:.1f} dB, {d.route} {d.band_hz}")
-    want = OTHER_FAULT.get(name, LABELS[name])
-    if name in UNRESOLVED:
-        assert d.verdict == "none", (d.verdict, d.scores)  # never a wrong family
-    else:
-        assert d.verdict == want, (d.scores, d.band_hz)
-        if want != "none":
-            assert d.margin_db >= 2.0
-    json.dumps(d.as_dict(), allow_nan=False)
+    assert d.verdict == EXPECTED[name], (d.scores, d.band_hz)
+    if EXPECTED[name] != "none":
+        assert d.margin_db >= 3.0
 
 
 def test_ball_records_as_the_literature_reports_them(data_dir):
@@ -175,88 +137,6 @@ def test_loaders_name_what_they_expected(tmp_path, data_dir):
     np.savez(tmp_path / "y.npz", other=np.zeros(64))
     with pytest.raises(jg.ParameterError, match="no array 'accel'"):
         load(tmp_path / "y.npz")
-
-
-def test_tacholess_speed_within_half_a_percent_of_the_file(data_dir):
-    from jaxgear._diagnostics import estimate_speed_range
-
-    for name in ("12k_Drive_End_OR007@6_0_130.mat", "12k_Drive_End_B021_0_222.mat"):
-        rec = load(data_dir / "cwru" / name)  # its RPM is not used: the search is 1720-1800
-        speed, info = estimate_speed_range(rec.signal, rec.fs, *CWRU_SPEED_RANGE)
-        assert speed == pytest.approx(rec.shaft_hz, rel=0.005)
-        assert 0 < info["confidence"] <= 1
-        d = diagnose(rec.signal, rec.fs, jg.bearing("skf6205"), None, speed_range=CWRU_SPEED_RANGE)
-        assert d.speed["source"] == "estimated" and d.shaft_hz == pytest.approx(
-            rec.shaft_hz, rel=0.005
-        )
-
-
-def test_record_without_speed_and_mismatched_variable(data_dir, tmp_path, capsys):
-    path = data_dir / "cwru/12k_Drive_End_IR028_0_3001.mat"
-    rec = load(path)
-    assert rec.shaft_hz is None and rec.meta["variable"] == "X056_DE_time"
-    assert rec.meta["record"] == "3001" and any("X056" in n for n in rec.meta["notes"])
-    out = tmp_path / "d.json"
-    assert main(["diagnose", str(path), "--json", str(out)]) == 0
-    err = capsys.readouterr().err
-    assert "X056_DE_time" in err and "no RPM" in err and "estimated from the spectrum" in err
-    d = json.loads(out.read_text())
-    assert d["speed"]["source"] == "estimated" and 1720 <= d["speed"]["rpm"] <= 1800
-    assert d["notes"]  # its verdict: test_measured_records_verdict_and_margin (a known miss)
-
-
-def test_fan_end_path(data_dir, tmp_path):
-    out = tmp_path / "fe.json"
-    path = data_dir / "cwru/12k_Fan_End_IR007_0_278.mat"
-    assert main(["diagnose", str(path), "--bearing", "skf6203", "--channel", "FE",
-                 "--json", str(out)]) == 0  # fmt: skip
-    d = json.loads(out.read_text())
-    assert d["verdict"] == "inner" and d["bearing"] == "skf6203"
-    assert main(["diagnose", str(path), "--bearing", "skf6203", "--channel", "DE"]) == 0
-
-
-def _series(fs, n, f0, amps, shaft, rng, res=3000.0):
-    """Impacts at rate f0 (jittered 0.5 %) ringing at ``res``, amplitude modulated by
-    ``amps(t)``, in noise."""
-    t = np.arange(400) / fs
-    ring = np.exp(-t * 2 * np.pi * res * 0.03) * np.sin(2 * np.pi * res * t)
-    x = np.zeros(n)
-    times = np.cumsum(rng.normal(1 / f0, 0.005 / f0, size=int(n / fs * f0) + 2))
-    for tk in times[times < (n - 400) / fs]:
-        i = int(tk * fs)
-        x[i : i + 400] += amps(tk) * ring
-    return x
-
-
-def test_outer_series_with_a_misleading_line_near_bpfi():
-    fs, n, shaft = 12000.0, 120000, 29.93
-    rng = np.random.default_rng(7)
-    g = jg.bearing("skf6205")
-    bpfo, bpfi = 3.5848 * shaft, 5.4152 * shaft
-    x = _series(fs, n, bpfo, lambda t: 1.0, shaft, rng)
-    # a weaker impact series at BPFI with no shaft modulation (e.g. another source)
-    x = x + _series(fs, n, bpfi, lambda t: 0.3, shaft, rng, res=4500.0)
-    x = x + 0.5 * np.std(x) * rng.normal(size=n)
-    d = diagnose(x, fs, g, shaft, estimate_speed=False)
-    assert d.verdict == "outer", d.scores
-    assert d.evidence["outer"]["harmonics"] > 10 and d.evidence["inner"]["sidebands"] < 10
-    # an inner-race series, modulated once a shaft turn, with its sidebands: inner
-    y = _series(fs, n, bpfi, lambda t: 1 + 0.8 * np.cos(2 * np.pi * shaft * t), shaft, rng)
-    y = y + 0.5 * np.std(y) * rng.normal(size=n)
-    d = diagnose(y, fs, g, shaft, estimate_speed=False)
-    assert d.verdict == "inner" and d.evidence["inner"]["sidebands"] > 10, d.scores
-
-
-def test_drs_removes_a_discrete_line_and_keeps_the_impacts():
-    from jaxgear._drs import drs
-
-    fs, n = 12000.0, 120000
-    rng = np.random.default_rng(8)
-    imp = _series(fs, n, 107.0, lambda t: 1.0, 30.0, rng)
-    tone = 5 * np.std(imp) * np.sin(2 * np.pi * 1234.5 * np.arange(n) / fs)
-    r, det = drs(imp + tone, fs)
-    assert np.corrcoef(det, tone)[0, 1] > 0.95
-    assert np.std(r - imp) < 0.5 * np.std(imp)
 
 
 def test_shaft_speed_estimate_finds_a_drifted_speed():

@@ -161,7 +161,7 @@ LAYERS = (
     ("_model",),  # the compiled model
     ("_simulate", "_solver", "_batch", "_xla"),  # simulation
     ("_rigs", "_unsw"),  # built-in rigs
-    ("_loaders", "_spectra", "_kurtogram", "_drs", "_diagnostics", "_plot"),  # diagnostics
+    ("_loaders", "_spectra", "_kurtogram", "_diagnostics", "_plot"),  # diagnostics
     ("_dataset", "_dataset_cli"),  # datasets
     ("_reference", "testing"),  # the test oracle
     ("cli", "__init__"),  # entry points
