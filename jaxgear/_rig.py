@@ -11,6 +11,7 @@ import math
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._components import Dof, PedestalBlock, PointMass, Spring
@@ -116,17 +117,20 @@ def assemble(rig: Rig) -> LinearSystem:
         + [m.load for m in rig.masses.values()]
     )
     vertical = jnp.array([d.vertical for d in table], dtype=float)
-    k = jnp.zeros((n, n))
-    c = jnp.zeros((n, n))
-    for s in all_springs(rig):
-        # element matrix [[1, -1], [-1, 1]] between a and b (b = ground: [[1]])
-        ia = index[s.a]
-        k = k.at[ia, ia].add(s.k)
-        c = c.at[ia, ia].add(s.c)
+    # each spring's element matrix [[1, -1], [-1, 1]] between a and b (b = ground: [[1]])
+    # is b b^T with b = e_a - e_b: K = B^T diag(k) B with B a constant of the structure
+    # (one product instead of a scatter per spring: XLA compiles it in a fraction)
+    springs = all_springs(rig)
+    inc = np.zeros((len(springs), n))
+    for i, s in enumerate(springs):
+        inc[i, index[s.a]] = 1.0
         if s.b is not None:
-            ib = index[s.b]
-            k = k.at[ib, ib].add(s.k).at[ia, ib].add(-s.k).at[ib, ia].add(-s.k)
-            c = c.at[ib, ib].add(s.c).at[ia, ib].add(-s.c).at[ib, ia].add(-s.c)
+            inc[i, index[s.b]] = -1.0
+    inc = jnp.asarray(inc)
+    kv = jnp.stack([jnp.asarray(s.k, dtype=float) for s in springs])
+    cv = jnp.stack([jnp.asarray(s.c, dtype=float) for s in springs])
+    k = inc.T @ (kv[:, None] * inc)
+    c = inc.T @ (cv[:, None] * inc)
     f_static = load - mass * vertical * rig.operating.gravity
     for dof, factor in rig.torque_dofs:
         f_static = f_static.at[index[dof]].add(factor * rig.operating.load_torque)

@@ -483,3 +483,24 @@ def test_cli_errors_are_one_line(capsys, tmp_path):
     assert "does not exist" in capsys.readouterr().err
     assert cli.main(["dataset", "--verify", str(tmp_path / "none.zarr")]) == 2
     assert "not a Zarr store" in capsys.readouterr().err
+
+
+def test_example_spec_builds_in_full(tmp_path):
+    # the documented example at CI size: every grid point (4 kinds x 2 widths) and the
+    # random speed, load and res_k draws, with its on_failure = "error" (a load inside
+    # its 120-280 N m range used to fail the equilibrium)
+    text = D.example_spec()
+    for old, new in (
+        ("n_samples = 64", "n_samples = 16"),
+        ("duration = 1.0", "duration = 0.01"),
+        ("settle = 0.02", "settle = 0.005"),
+    ):
+        assert old in text
+        text = text.replace(old, new)
+    spec = D.parse_spec(text)
+    report = D.build_dataset(spec, tmp_path / "example.zarr", progress=False)
+    assert report.computed == report.n_chunks and report.n_samples == 16
+    ds = D.open_dataset(tmp_path / "example.zarr")
+    assert bool(ds["ok"].values.all()) and np.isfinite(ds["signals"].values).all()
+    loads = ds["load"].values
+    assert loads.min() >= 120.0 and loads.max() <= 280.0
