@@ -26,8 +26,10 @@ from ._rig import Rig, dof_index, validate_rig
 from ._slip import SlipPattern, draw_slip
 from ._solver import RK4
 
-#: Default integration step [s], chosen by the convergence study (docs/convergence.md).
-DEFAULT_DT = 2.0e-6
+#: Default integration step [s], from the UNSW convergence study (docs/convergence_unsw.json:
+#: 6 steps per 48 kHz sample keep the PSD within 0.03 dB and every SES line within 0.01 dB
+#: of a dt/4 truth; the criterion is 0.1 dB / 0.5 dB).
+DEFAULT_DT = 3.5e-6
 #: Default settling time discarded before recording [s].
 DEFAULT_SETTLE = 0.02
 #: Half-length of the anti-alias FIR in output samples.

@@ -190,9 +190,9 @@ def test_static_equilibrium_agrees(built):
 
 def test_reference_solve_matches_simulate():
     # a whole short run, filter and decimation included, sample for sample (the RK4
-    # error at the default step is 2e-6 of the peak here)
+    # error at 2 us is 2e-6 of the peak here)
     rig = _cwru("outer")
-    kw = dict(duration=0.004, fs=48000.0, settle=0.002, seed=5)
+    kw = dict(duration=0.004, fs=48000.0, settle=0.002, seed=5, dt=2e-6)
     ours = jg.simulate(rig, **kw).accel
     ref = reference_solve(rig, method="DOP853", rtol=1e-9, **kw)
     assert ref.accel.shape == ours.shape
