@@ -1,8 +1,9 @@
 """Forward throughput of the 34-DOF UNSW model at the default step (float64).
 
 One trajectory (``jax.jit(trajectory)``) of ``--duration`` seconds, then, at
-``--batch-duration`` seconds, one trajectory again and ``jax.vmap`` batches (each member
-with its own ball-fault width and slip key, as a data-set generator would run it).
+``--batch-duration`` seconds, one trajectory again and ``jax.vmap`` of `jaxgear.trajectory`
+over slip keys (batch 1, 8, 64), with jaxgear's XLA loop setting. CPU time is
+``time.process_time`` of the process (all threads).
 Compile time is measured apart (lower + compile, no run); run times are medians.
 
     python benchmarks/perf_forward.py [--duration 1.0] [--batch-duration 0.25]
@@ -15,15 +16,17 @@ from __future__ import annotations
 
 import argparse
 
+import jaxgear as jg
+
+jg.use_recommended_xla_flags()  # before JAX's first computation
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import equinox as eqx
 import jax.numpy as jnp
 from perf_common import (
     FS,
-    SENSOR_BLOCK,
     compile_timed,
     emit,
     log,
@@ -33,7 +36,7 @@ from perf_common import (
     summary,
 )
 
-from jaxgear._simulate import make_plan, trajectory
+from jaxgear import make_plan, trajectory
 
 
 def case(rig, duration: float, batch: int | None, repeats: int) -> dict:
@@ -43,14 +46,13 @@ def case(rig, duration: float, batch: int | None, repeats: int) -> dict:
     if batch is None:
         fn = jax.jit(lambda r, k: trajectory(r, k, dt, plan)[0])
         args = (rig, jax.random.key(0))
-    else:
+    else:  # a vmap of trajectory over slip keys
 
-        def member(width, key):
-            r = eqx.tree_at(lambda r: r.blocks[SENSOR_BLOCK].fault.width, rig, width[None])
+        def member(r, key):
             return trajectory(r, key, dt, plan)[0]
 
-        fn = jax.jit(jax.vmap(member))
-        args = (jnp.linspace(0.3e-3, 0.5e-3, batch), jax.random.split(jax.random.key(0), batch))
+        fn = jax.jit(jax.vmap(member, in_axes=(None, 0)))
+        args = (rig, jax.random.split(jax.random.key(0), batch))
     compiled, compile_s, compile_cpu = compile_timed(fn, *args)
     _, times = run_timed(compiled, *args, repeats=repeats)
     n = 1 if batch is None else batch

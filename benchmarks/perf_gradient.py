@@ -26,6 +26,10 @@ import argparse
 import math
 import pathlib
 
+import jaxgear as jg
+
+jg.use_recommended_xla_flags()  # before JAX's first computation
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -50,8 +54,7 @@ from perf_common import (
     summary,
 )
 
-from jaxgear._simulate import make_plan, trajectory
-from jaxgear._spectra import welch_psd
+from jaxgear import make_plan, trajectory, welch_psd
 
 FIELDS = ("res_k", "res_c", "ped_ky", "ped_cy")
 THETA_TARGET = (0.1, -0.2, 0.1, 0.1)

@@ -1,14 +1,16 @@
 """float32 against float64: does single precision reproduce the spectrum and fault lines?
 
-Runs the UNSW paper case (``--duration`` s, default step, same slip seed) once in a
-float64 process and once in a float32 process (``jax_enable_x64`` off; the library's
-own default precision is untouched), then compares in float64:
+Runs the UNSW paper case (``--duration`` s, default step, same slip seed) with
+``jaxgear.simulate(..., precision="float64")`` in one process and ``"float32"`` in
+another (each call twice: the first compiles, the second is timed), with jaxgear's XLA
+loop setting, then compares in float64:
 
 - the Welch PSD (2048 points) over 1-20 kHz: max and median |difference| [dB];
 - the squared-envelope-spectrum line levels (FTF, BPFO, BPFI, BSF, 2xBSF, dB above
   the local median, ``jaxgear.line_db``) in the band around the sensor's resonance,
   as ``benchmarks/fault_lines.py`` scores them;
-- the run's success flags, and compile and run times of both.
+- the run's success (``simulate`` raises otherwise), first-call (compile + run) and
+  run times of both, and their ratio (CPU time).
 
 Verdict: float32 passes if the max PSD difference and every line difference are
 within 0.5 dB.
@@ -34,38 +36,37 @@ TOLERANCE_DB = 0.5
 
 
 def worker(bits: int, duration: float, rig_name: str, out: str) -> None:
-    """Simulate in one precision and save the signal (runs in its own process)."""
-    import jax
+    """Simulate in one precision with the public API and save the signal (runs in its
+    own process): ``jaxgear.simulate(..., precision=...)`` twice, the first call
+    compiling, the second timed (CPU and wall)."""
+    import jaxgear as jg
 
-    jax.config.update("jax_enable_x64", bits == 64)
-    import jax.numpy as jnp
+    jg.use_recommended_xla_flags()  # before JAX's first computation
     from perf_common import paper_rig
 
-    from jaxgear._simulate import draw_slips, make_plan, static_equilibrium, trajectory
-
     rig = paper_rig(rig_name)
-    plan, dt = make_plan(duration, FS, channels=(rig.sensor,))
-    fn = jax.jit(lambda r, k: trajectory(r, k, jnp.asarray(dt), plan))
-    t0 = time.perf_counter()
-    compiled = fn.lower(rig, jax.random.key(0)).compile()
-    compile_s = time.perf_counter() - t0
-    # one run each; perf_forward.py times float64 properly
+    precision = f"float{bits}"
     t0, c0 = time.perf_counter(), time.process_time()
-    acc, ok = jax.block_until_ready(compiled(rig, jax.random.key(0)))
-    times = [time.perf_counter() - t0]
-    cpu = time.process_time() - c0
-    _, eq_ok = static_equilibrium(rig, draw_slips(rig, jax.random.key(0)))
+    try:
+        jg.simulate(rig, duration=duration, fs=FS, seed=0, precision=precision)
+    except jg.SimulationError as e:  # recorded, not raised: the suite goes on
+        np.savez(out, accel=np.zeros(0), meta=json.dumps({"ok": False, "error": str(e)}))
+        return
+    first_s, first_cpu = time.perf_counter() - t0, time.process_time() - c0
+    t0, c0 = time.perf_counter(), time.process_time()
+    sig = jg.simulate(rig, duration=duration, fs=FS, seed=0, precision=precision)
+    run_s, cpu = time.perf_counter() - t0, time.process_time() - c0
     np.savez(
         out,
-        accel=np.asarray(acc[:, 0]),
+        accel=np.asarray(sig.accel),
         meta=json.dumps(
             {
-                "dtype": str(acc.dtype),
-                "ok": bool(ok),
-                "equilibrium_ok": bool(eq_ok),
-                "finite": bool(np.all(np.isfinite(np.asarray(acc)))),
-                "compile_s": round(compile_s, 2),
-                "run_s_all": [round(t, 3) for t in times],
+                "api": f'jaxgear.simulate(rig, duration={duration}, precision="{precision}")',
+                "ok": True,  # simulate raises SimulationError otherwise
+                "finite": bool(np.all(np.isfinite(sig.accel))),
+                "first_call_s": round(first_s, 2),
+                "first_call_cpu_s": round(first_cpu, 2),
+                "run_s_all": [round(run_s, 3)],
                 "cpu_s": round(cpu, 3),
             }
         ),
@@ -78,11 +79,11 @@ def line_levels(x, rig_name: str) -> dict:
 
     jax.config.update("jax_enable_x64", True)
     import jaxgear as jg
-    from jaxgear._rig import resonance_hz
 
     base = jg.rig(rig_name)
     block = base.sensor.split(".")[0]
-    fr = float(resonance_hz(base.blocks[block]))
+    b = base.blocks[block]
+    fr = float(np.sqrt(b.res_k / b.res_mass) / (2 * np.pi))  # the sensor's resonance
     band = (0.8 * fr, min(1.2 * fr, 0.45 * FS))
     freqs = jg.fault_frequencies(base.blocks[block].geometry, base.operating.shaft_hz).as_dict()
     f, s = jg.squared_envelope_spectrum(np.asarray(x, dtype=float), FS, band)
@@ -109,6 +110,22 @@ def main():
             subprocess.run(cmd, check=True, cwd=pathlib.Path(__file__).parent)
             with np.load(out) as z:
                 runs[bits] = (z["accel"].astype(float), json.loads(str(z["meta"])))
+    failed = [b for b in (64, 32) if not runs[b][1]["ok"]]
+    if failed:
+        emit(
+            {
+                "benchmark": "precision",
+                "rig": a.rig,
+                "duration_s": a.duration,
+                "float64": runs[64][1],
+                "float32": runs[32][1],
+                "psd": {"max_abs_diff_db": None},
+                "lines": {"abs_diff_db": None},
+                "float32_within_tolerance": False,
+                "failed": [f"float{b}" for b in failed],
+            }
+        )
+        return
     x64, x32 = runs[64][0], runs[32][0]
     nper = 2048
     _, p64 = psd_db(x64, FS, BAND, nper)
@@ -144,6 +161,12 @@ def main():
         },
         "tolerance_db": TOLERANCE_DB,
         "float32_within_tolerance": passes,
+        "time_ratio_float32_over_float64_cpu": round(
+            runs[32][1]["cpu_s"] / runs[64][1]["cpu_s"], 3
+        ),
+        "time_ratio_float32_over_float64_wall": round(
+            runs[32][1]["run_s_all"][0] / runs[64][1]["run_s_all"][0], 3
+        ),
     }
     emit(doc)
 

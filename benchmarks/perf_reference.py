@@ -23,6 +23,10 @@ from __future__ import annotations
 import argparse
 import statistics
 
+import jaxgear as jg
+
+jg.use_recommended_xla_flags()  # before JAX's first computation
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -41,8 +45,11 @@ from perf_common import (
     summary,
 )
 
-from jaxgear._reference import reference_solve
-from jaxgear._simulate import DEFAULT_DT, make_plan, trajectory
+try:  # the NumPy/SciPy oracle (public re-export, when it exists)
+    from jaxgear.testing import reference_solve
+except ImportError:  # pragma: no cover - older tree
+    from jaxgear._reference import reference_solve
+from jaxgear import DEFAULT_DT, make_plan, trajectory
 
 RTOLS = {
     "DOP853": (1e-5, 1e-6, 3e-7, 1e-7, 1e-8, 1e-9),
