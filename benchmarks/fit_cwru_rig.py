@@ -7,7 +7,11 @@ structure: the healthy 48 kHz record 97 (DE, band 0.5-20 kHz, Welch 1024 = 47 Hz
 bins), and the 12 kHz records 105 (inner race) and 130 (outer race @6) of the
 known 0.007 in EDM faults (band 0.5-5.4 kHz, Welch 256 = 47 Hz bins), whose rigs
 carry that fault; the slot width (one, shared by both fault records) is fitted too,
-from 0.007 in = 0.178 mm. Each record has its own excitation level
+from the EDM size 0.007 in = 0.178 mm. Measured, it runs to its upper bound (half the
+ball diameter): the model's impacts are weaker than the measured ones. With
+``--fixed-width`` the width stays at the EDM size (docs/fit_cwru_rig_fixed_width.json):
+then the predicted fault lines vanish under the fitted excitation. Each record has its
+own excitation level
 (``operating.force_psd@k``, calibrated first) and its own speed (in the file).
 ``--records 97`` fits the healthy record alone.
 
@@ -75,9 +79,9 @@ def main() -> None:
     ap.add_argument("--records", default="97,105,130", help="fitted records (97 first)")
     ap.add_argument("--durations", default="0.05,0.08", help="s per seed: 48 kHz, 12 kHz")
     ap.add_argument("--seeds", type=int, default=4)
-    ap.add_argument("--steps", type=int, default=8)
+    ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--dt", type=float, default=6e-6)
-    ap.add_argument("--no-width", action="store_true", help="keep the slot width fixed")
+    ap.add_argument("--fixed-width", action="store_true", help="keep the 0.007 in slot width fixed")
     ap.add_argument("--check-s", type=float, default=0.5, help="s per fresh seed, PSD misfit")
     ap.add_argument("--predict-s", type=float, default=1.0, help="s simulated for diagnose")
     ap.add_argument("--predict", default="105,130,209,234")
@@ -110,7 +114,7 @@ def main() -> None:
     paths = list(PATHS)
     if several:
         paths += [f"operating.force_psd@{k}" for k in range(len(rigs))]
-        if not a.no_width:
+        if not a.fixed_width:
             paths.append("blocks.de.fault.width")
     else:
         paths.append("operating.force_psd")
