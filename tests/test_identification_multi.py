@@ -110,3 +110,42 @@ def test_fault_width_fitted_from_fault_record(two_records):
     res, true = two_records
     assert abs(res.fitted[2] / true[2] - 1) < 0.30, res.fitted[2] / true[2]
     assert res.status[2] in ("identified", "weak")
+
+
+def test_cli_fault_of_is_checked_before_any_work(tmp_path, capsys):
+    """`jaxgear fit A B --fault-of B=KIND[:WIDTH]`: a file that is not among the
+    recordings, a bad kind or width, and --fit-fault-width without a fault record fail
+    with a one-line error (exit 2) before any file is read or simulated."""
+    from jaxgear.cli import main
+
+    out = str(tmp_path / "f.toml")
+    a, b = str(tmp_path / "a.npz"), str(tmp_path / "b.npz")  # never read: errors come first
+    cases = [
+        (["--fault-of", "c.npz=inner"], "matches none"),
+        (["--fault-of", "b.npz=crack"], "KIND must be"),
+        (["--fault-of", "b.npz=inner:-1e-4"], "WIDTH must be"),
+        (["--fault-of", "b.npz"], "FILE=KIND"),
+        (["--fault-of", "b.npz=inner", "--fault-of", "b.npz=outer"], "given twice"),
+        (["--fit-fault-width"], "needs a --fault-of"),
+    ]
+    for extra, msg in cases:
+        assert main(["fit", a, b, *extra, "--out", out]) == 2
+        err = capsys.readouterr().err
+        assert msg in err, (extra, err)
+
+
+def test_fitted_cwru_rig_ships_with_the_package():
+    """jaxgear.rig('cwru', fitted=True) == rig('cwru-fitted'): the parameter file in
+    the package, differing from the nominal rig in the fitted values, excitation on."""
+    import importlib.resources
+
+    text = importlib.resources.files("jaxgear").joinpath("data", "cwru_fitted.toml")
+    assert text.is_file()
+    fitted, nominal = jg.rig("cwru", fitted=True), jg.rig("cwru")
+    assert fitted.name == "cwru" and float(fitted.operating.force_band) > 0
+    k = float(np.asarray(fitted.blocks["de"].res_k))
+    assert k != float(np.asarray(nominal.blocks["de"].res_k))
+    assert float(np.asarray(jg.rig("cwru-fitted").blocks["de"].res_k)) == k
+    jg.validate_rig(fitted)
+    with pytest.raises(jg.ParameterError, match="no fitted parameters"):
+        jg.rig("unsw", fitted=True)
