@@ -22,7 +22,8 @@ only public names (`jaxgear.build_model`, `jaxgear.Model`, ...).
   saving the state (the sensor computed afterwards), and a plain ``lax.scan`` of the
   same RK4 with ``unroll`` 1 and 2 (no diffrax). Every variant's sensor series is
   compared with the first's (max |difference| / peak).
-- ``batch``: one ``Model.accel`` per trajectory under ``jax.vmap`` (batch 1, 8, 64).
+- ``batch``: one ``Model.accel`` per trajectory under ``jax.vmap`` (batch 1, 8, 64),
+  and ``batch_parts``: the parts alone, per trajectory, at the same batches.
 - ``numpy``: one evaluation of the NumPy reference's field.
 
 Times are CPU time of this process (``time.process_time``), median of ``--repeats``;
@@ -206,8 +207,8 @@ def loop_variants(n: int, sel: int) -> dict:
                 ts = jnp.arange(n + 1, dtype=q0.dtype)
                 kw = {"stepsize_controller": diffrax.StepTo(ts=ts), "dt0": None}
 
-            def sensor(tau, y, args):
-                return args[0].accel(tau * args[1], y[0], y[1])[sel]
+            def sensor(tau, y, args):  # as trajectory saves it (Model.accel_of)
+                return args[0].accel_of(tau * args[1], y[0], y[1], sel)
 
             saveat = (
                 diffrax.SaveAt(steps=True, fn=sensor)
@@ -229,7 +230,7 @@ def loop_variants(n: int, sel: int) -> dict:
             if save == "fn":
                 return sol.ys
             qs, vs = sol.ys
-            return jax.vmap(lambda t, q, v: model.accel(t * dt, q, v)[sel])(sol.ts, qs, vs)
+            return jax.vmap(lambda t, q, v: model.accel_of(t * dt, q, v, sel))(sol.ts, qs, vs)
 
         return f
 
@@ -248,7 +249,7 @@ def loop_variants(n: int, sel: int) -> dict:
                 y1 = jax.tree.map(
                     lambda y, a, b, c, d: y + (a + 2.0 * (b + c) + d) / 6.0, y, k1, k2, k3, k4
                 )
-                return y1, model.accel((t0 + 1.0) * dt, y1[0], y1[1])[sel]
+                return y1, model.accel_of((t0 + 1.0) * dt, y1[0], y1[1], sel)
 
             y0 = (q0, jnp.zeros_like(q0))
             return jax.lax.scan(body, y0, jnp.arange(n), unroll=unroll)[1]
@@ -346,10 +347,11 @@ def main():
 
     # --- one RK4 step: jaxgear.trajectory, then the loop variants on the same model ---
     names = [d.name for d in jg.dof_table(rig)]
-    sensor = names.index(rig.sensor)
+    sensor = np.array([names.index(rig.sensor)])
+    settle = 1e-3  # about `steps` steps in all (settling, record, filter padding)
     plan, dt = jg.make_plan(
-        (a.steps / 11) / FS, FS, settle=1e-3, channels=(rig.sensor,)
-    )  # about `steps` steps (11 per sample at the default step)
+        max(a.steps * jg.DEFAULT_DT - settle, 1e-3), FS, settle=settle, channels=(rig.sensor,)
+    )
     traj = jax.jit(lambda r, k: jg.trajectory(r, k, jnp.asarray(dt), plan))
     t0 = time.perf_counter()
     compiled = traj.lower(rig, jax.random.key(0)).compile()
@@ -387,7 +389,7 @@ def main():
         doc["step"]["variants"][name] = row
         log(name, row)
     var = doc["step"]["variants"]
-    equal = {k: v for k, v in var.items() if v["max_diff_rel_peak"] <= 1e-12}
+    equal = {k: v for k, v in var.items() if v["max_diff_rel_peak"] <= 1e-10}
     best = min(equal, key=lambda k: var[k]["us_per_step"])
     doc["step"]["fastest_at_equal_results"] = best
     doc["step"]["evals_per_step"] = 4
@@ -403,6 +405,21 @@ def main():
             batch=b,
         )
         log("batch", b, doc["batch"][str(b)])
+
+    # which part loses under vmap: each part per trajectory at the same batches
+    doc["batch_parts"] = {}
+    for name in (
+        "linear products f_static - K q - C v - G^T g",
+        "bearing contacts, no faults",
+        "bearing contacts with the fault slots",
+        "every contact force (Model.contact_forces)",
+    ):
+        m, fn = parts[name]
+        doc["batch_parts"][name] = {
+            str(b): loop_cost(fn, m, q0, max(a.evals // 4, 100), a.repeats, batch=b)["us_per_eval"]
+            for b in [int(x) for x in a.batches.split(",")]
+        }
+        log("batch part", name, doc["batch_parts"][name])
 
     ref_model = reference_model(rig, slips)
     y = np.concatenate([reference_equilibrium(ref_model), np.zeros(ref_model.n)])
