@@ -13,7 +13,11 @@ One program per process (``--mode``), so that peak memory belongs to it:
   ``diffrax.RecursiveCheckpointAdjoint()`` (its checkpoint count is reported);
 - ``reverse_all_steps``: the same with a checkpoint at every step (what-if);
 - ``forward_mode``: value and gradient by forward mode, ``trajectory(...,
-  adjoint=diffrax.ForwardMode())`` and ``jax.jvp`` vmapped over the 4 directions.
+  adjoint=diffrax.ForwardMode())`` and ``jax.jvp`` vmapped over the 4 directions;
+- ``forward_mode_1``: one ``jax.jvp`` direction (the cost of one tangent, what-if).
+
+Every mode runs with jaxgear's XLA loop setting (``JAXGEAR_XLA_FLAGS=0`` turns it off,
+to see whether a mode's loop profits from it).
 
     python benchmarks/perf_gradient.py --mode reverse [--duration 0.25] [--repeats 2]
 
@@ -95,7 +99,7 @@ def main():
     ap.add_argument("--duration", type=float, default=0.25)
     ap.add_argument(
         "--mode",
-        choices=("forward", "reverse", "reverse_all_steps", "forward_mode"),
+        choices=("forward", "reverse", "reverse_all_steps", "forward_mode", "forward_mode_1"),
         default="reverse",
     )
     ap.add_argument("--repeats", type=int, default=2)
@@ -108,6 +112,7 @@ def main():
         "reverse": None,
         "reverse_all_steps": diffrax.RecursiveCheckpointAdjoint(checkpoints=probe_plan.n_steps),
         "forward_mode": diffrax.ForwardMode(),
+        "forward_mode_1": diffrax.ForwardMode(),
     }[a.mode]
     loss, plan, n_bins = build(a.duration, adjoint)
     theta = jnp.zeros(len(FIELDS))
@@ -122,6 +127,12 @@ def main():
 
             vals, tangents = jax.vmap(lambda e: jax.jvp(f, (th,), (e,)))(jnp.eye(th.shape[0]))
             return vals[0], tangents
+
+        fn = jax.jit(value_and_grad)
+    elif a.mode == "forward_mode_1":
+
+        def value_and_grad(th, target_db):  # one direction: the cost of one tangent
+            return jax.jvp(lambda x: loss(x, target_db)[0], (th,), (jnp.ones_like(th),))
 
         fn = jax.jit(value_and_grad)
     else:
@@ -154,12 +165,13 @@ def main():
             f"equinox default: {default_checkpoints(plan.n_steps)} checkpoints",
             "reverse_all_steps": f"diffrax.RecursiveCheckpointAdjoint(checkpoints={plan.n_steps})",
             "forward_mode": "diffrax.ForwardMode(), jax.jvp vmapped over 4 directions",
+            "forward_mode_1": "diffrax.ForwardMode(), jax.jvp along one direction (what-if)",
         }[a.mode],
         "compile_s": round(compile_s, 2),
         "compile_cpu_s": round(compile_cpu, 2),
         **summary(times),
         "loss": float(value),
-        "grad": None if grad is None else [float(g) for g in np.asarray(grad)],
+        "grad": None if grad is None else [float(g) for g in np.atleast_1d(np.asarray(grad))],
         "memory_mb": mem,
         # peak of the whole process (compilation included), and of the runs alone
         "peak_rss_mb": mem["after_run"]["maxrss_mb"],

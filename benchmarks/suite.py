@@ -91,7 +91,13 @@ def plan(quick: bool, gpu: bool) -> dict:
         "reference": ["--duration", "0.05", "--repeats", "3", "--methods", "DOP853,RK45"],
         # repeats per mode
         "gradient": {
-            0.25: {"forward": 3, "reverse": 3, "forward_mode": 3},
+            0.25: {
+                "forward": 3,
+                "reverse": 3,
+                "forward_mode": 3,
+                "forward_mode_1": 2,
+                "reverse_all_steps": 1,
+            },
             1.0: {"forward": 2, "reverse": 1, "forward_mode": 1},
         },
         "precision": ["--duration", "1.0"],
