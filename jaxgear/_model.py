@@ -64,18 +64,16 @@ class Model(eqx.Module):
 
     The linear part is kept as three products, -K q - C v - G^T g: measured faster on
     the CPU than one product with [-K | -C | -G^T] (0.17 against 0.22 us for the UNSW
-    rig), and G q as index gathers rather than a product (0.03 against 0.09 us)."""
+    rig). G q is a product too, not index gathers: gathers are a little cheaper forward
+    (0.03 against 0.09 us) but their transpose in reverse mode is a scatter, which made
+    `jax.grad` through a CWRU run 25x the forward run instead of 3.6x."""
 
     inv_mass: Float[Array, " n"]
     f_static: Float[Array, " n"]
     neg_k: Float[Array, "n n"]  # -K
     neg_c: Float[Array, "n n"]  # -C
     neg_gt: Float[Array, "n g"]  # -G^T: contact forces g onto the DOFs
-    # G itself as index gathers (cheaper than a product with a sparse matrix):
-    # bearings: (shaft_x, ped_x, shaft_y, ped_y) DOF indices of each block
-    bearing_dofs: tuple[tuple[int, ...], ...] = eqx.field(static=True)
-    # meshes: (pinion_rot, gear_rot, pinion_y, gear_y, rb1, rb2) of each mesh
-    mesh_dofs: tuple[tuple, ...] = eqx.field(static=True)
+    g_matrix: Float[Array, "g n"]  # G, shape (2 B + meshes, n)
     bearings: BearingStack
     meshes: tuple[MeshConstants, ...]
     mesh_rate: Float[Array, ""]  # nominal pinion angular rate [rad/s]
@@ -95,15 +93,15 @@ class Model(eqx.Module):
     def incidence(self):
         """G, shape (2 B + meshes, n): G q stacks the bearings' x, then y, shaft minus
         pedestal displacements and the meshes' deflections."""
-        return -self.neg_gt.T
+        return self.g_matrix
 
     def contact_forces(self, t, q, v, faults: bool = True):
         """Contact forces g: each bearing's (f_x..., f_y...) on its outer race, then each
         mesh's line-of-action force [N]. ``faults=False`` (static) leaves every bearing
         and tooth fault out."""
         b, nb = self.bearings, self.n_blocks
-        sx, px, sy, py = (np.asarray(i) for i in zip(*self.bearing_dofs))
-        dx, dy = q[sx] - q[px], q[sy] - q[py]
+        rel = self.incidence @ q
+        dx, dy = rel[:nb], rel[nb : 2 * nb]
         cage = b.w_cage * t + b.cage0
         slip = jax.vmap(slip_from_padded)(b.slip_knots, b.slip_scale, cage)
         cos_phi, sin_phi = rotate_balls(b.cos_base, b.sin_base, cage, slip)
@@ -135,10 +133,9 @@ class Model(eqx.Module):
         if self.meshes:
             angle = self.mesh_rate * t
             fm = []
-            for mc, (i1, i2, y1, y2, rb1, rb2) in zip(self.meshes, self.mesh_dofs):
-                delta = rb1 * q[i1] - rb2 * q[i2] + q[y1] - q[y2]
-                delta_dot = rb1 * v[i1] - rb2 * v[i2] + v[y1] - v[y2]
-                fm.append(mesh_force_at(mc, angle, delta, delta_dot, faults))
+            rel_v = self.incidence[2 * nb :] @ v
+            for i, mc in enumerate(self.meshes):
+                fm.append(mesh_force_at(mc, angle, rel[2 * nb + i], rel_v[i], faults))
             g.append(jnp.stack(fm))
         return jnp.concatenate(g)
 
@@ -264,15 +261,7 @@ def build_model(
         neg_k=-lin.k,
         neg_c=-lin.c,
         neg_gt=-jnp.asarray(inc.T),
-        bearing_dofs=tuple(
-            tuple(index[f"{name}.{part}"] for part in ("shaft_x", "ped_x", "shaft_y", "ped_y"))
-            for name in rig.blocks
-        ),
-        mesh_dofs=tuple(
-            (index[m.pinion_rot], index[m.gear_rot], index[m.pinion_y], index[m.gear_y])
-            + tuple(float(r) for r in m.base_radii)
-            for m in rig.meshes.values()
-        ),
+        g_matrix=jnp.asarray(inc),
         contact_dofs=frozenset(np.flatnonzero(np.any(inc != 0, axis=0)).tolist()),
         bearings=_stack_bearings(rig, slips),
         meshes=meshes,
