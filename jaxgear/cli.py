@@ -397,7 +397,7 @@ def _enable_compilation_cache(jax) -> str | None:
     except OSError:
         return None  # an unwritable cache is no reason to fail: compile every time
     jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return path
 
