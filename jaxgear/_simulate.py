@@ -98,11 +98,14 @@ def vector_field(t, y, model: Model):
 
 
 def _stepped_field(tau, y, args):
-    """`vector_field` in step units: tau = t / dt counts integration steps, so time is
-    an integer count (exact in float32 too) and each step has length 1."""
-    model, dt = args
+    """`vector_field` in step units: time is an integer count of steps (exact in float32
+    too) and each step has length 1. The count runs from -n_steps up to 0, t = (tau +
+    n_steps) dt: diffrax merges the steps that end within 100 ULPs of its end time
+    into one, and 100 ULPs of 0 is nothing, where 100 ULPs of 3e5 in float32 is 3 steps
+    (a 1 s run then lost its last samples to inf)."""
+    model, dt, n_steps = args
     q, v = y
-    return dt * v, dt * model.accel(tau * dt, q, v)
+    return dt * v, dt * model.accel((tau + n_steps) * dt, q, v)
 
 
 def draw_slips(rig: Rig, key) -> dict[str, SlipPattern]:
@@ -220,16 +223,16 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
 
     def save(tau, y, args):
         q, v = y
-        return args[0].accel_of(tau * args[1], q, v, sel)
+        return args[0].accel_of((tau + args[2]) * args[1], q, v, sel)
 
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_stepped_field),
         RK4(),
-        t0=0.0,
-        t1=float(plan.n_steps),
+        t0=-float(plan.n_steps),
+        t1=0.0,
         dt0=1.0,
         y0=(q0, jnp.zeros_like(q0)),
-        args=(model, dt),
+        args=(model, dt, float(plan.n_steps)),
         stepsize_controller=diffrax.ConstantStepSize(),
         saveat=diffrax.SaveAt(steps=True, fn=save),
         max_steps=plan.n_steps,

@@ -71,8 +71,10 @@ def test_trajectory_has_no_host_callback():
 
 @pytest.fixture(scope="module")
 def both_precisions():
+    # 0.6 s: 179k steps, past the 167k at which 100 ULPs of the end time exceed a step
+    # in float32 (diffrax then merged the last steps and the record ended in inf)
     rig = jg.with_fault(jg.rig("cwru"), "de", jg.fault("outer", 1.778e-4))
-    kw = dict(duration=0.1, settle=0.01, seed=3)
+    kw = dict(duration=0.6, settle=0.01, seed=3)
     return jg.simulate(rig, **kw), jg.simulate(rig, precision="float32", **kw)
 
 
@@ -81,6 +83,7 @@ def test_float32_matches_float64(both_precisions):
     # impacts a little, which decorrelates the two waveforms but not their statistics
     s64, s32 = both_precisions
     assert s32.meta["precision"] == "float32" and s64.meta["precision"] == "float64"
+    assert np.isfinite(s32.accel).all()
     f, p64 = jg.welch_psd(s64.accel, s64.fs, 512)
     _, p32 = jg.welch_psd(s32.accel, s32.fs, 512)
     band = (f > 500) & (f < 20000)
@@ -91,9 +94,7 @@ def test_float32_matches_float64(both_precisions):
         fr, ses = jg.squared_envelope_spectrum(s.accel, s.fs, (2000.0, 10000.0))
         levels.append(jg.line_db(fr, ses, bpfo)[0])
     assert levels[0] > 10.0  # the fault line is there to compare
-    # 0.1 s holds only ~11 BPFO periods: the line level itself scatters by ~0.5 dB
-    # between slip seeds; benchmarks/perf_precision.py measures 1 s records
-    assert abs(levels[0] - levels[1]) < 1.0, levels
+    assert abs(levels[0] - levels[1]) < 0.5, levels
 
 
 def test_float32_cast_and_bad_precision():
