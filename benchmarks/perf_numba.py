@@ -74,14 +74,8 @@ except ImportError:  # pragma: no cover - the bench extra
 
 from perf_common import FS, log, machine, paper_rig
 
-from jaxgear import DEFAULT_DT, draw_slips, make_plan, trajectory
-from jaxgear._excitation import draw_excitation
-
-try:  # the NumPy oracle (public re-export, when it exists)
-    from jaxgear.testing import fir_taps, reference_equilibrium, reference_model
-except ImportError:  # pragma: no cover - older tree
-    from jaxgear._reference import fir_taps, reference_equilibrium, reference_model
-from jaxgear._slip import KNOTS_PER_REV
+from jaxgear import DEFAULT_DT, KNOTS_PER_REV, draw_excitation, draw_slips, make_plan, trajectory
+from jaxgear.testing import fir_taps, reference_equilibrium, reference_model  # the NumPy oracle
 
 FIELD_TOL = 1e-12  # forces, relative to the force magnitude
 TRAJ_TOL = 1e-10  # sensor acceleration, relative to its peak

@@ -56,10 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 from perf_common import FS, emit, log, machine, paper_rig
 
-try:  # the NumPy oracle (public re-export, when it exists)
-    from jaxgear.testing import reference_equilibrium, reference_model
-except ImportError:  # pragma: no cover - older tree
-    from jaxgear._reference import reference_equilibrium, reference_model
+from jaxgear.testing import reference_equilibrium, reference_model  # the NumPy oracle
 
 #: top-level HLO operations that launch no kernel
 _PLUMBING = {"parameter", "constant", "tuple", "get-tuple-element", "bitcast"}
@@ -280,7 +277,10 @@ def main():
     slips = jg.draw_slips(rig, jax.random.key(0))
     model = jg.build_model(rig, slips)
     healthy = jg.build_model(jg.rig("unsw"), slips)
-    bearings_only = dataclasses.replace(model, meshes=(), mesh_dofs=())
+    nb = model.n_blocks  # the bearings alone: no mesh rows in G
+    bearings_only = dataclasses.replace(
+        model, meshes=(), g_matrix=model.g_matrix[: 2 * nb], neg_gt=model.neg_gt[:, : 2 * nb]
+    )
     q_eq, ok = jg.equilibrium(model)
     assert bool(ok), "equilibrium failed"
     q0 = q_eq + 1e-8 * jnp.sin(jnp.arange(q_eq.shape[0]))  # off equilibrium, as in a run

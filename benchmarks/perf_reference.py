@@ -45,11 +45,8 @@ from perf_common import (
     summary,
 )
 
-try:  # the NumPy/SciPy oracle (public re-export, when it exists)
-    from jaxgear.testing import reference_solve
-except ImportError:  # pragma: no cover - older tree
-    from jaxgear._reference import reference_solve
 from jaxgear import DEFAULT_DT, make_plan, trajectory
+from jaxgear.testing import reference_solve  # the NumPy oracle
 
 RTOLS = {
     "DOP853": (1e-5, 1e-6, 3e-7, 1e-7, 1e-8, 1e-9),

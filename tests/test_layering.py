@@ -33,11 +33,6 @@ ALLOWED_PRIVATE = {
     # step-size study: re-runs the solver loop itself (`_simulate._decimate`; `RK4` is
     # public as `jaxgear.RK4`)
     "benchmarks/convergence.py",
-    # performance scripts, being switched by their owner: the oracle is public as
-    # `jaxgear.testing`, `draw_excitation`, `KNOTS_PER_REV` and `RK4` as `jaxgear.*`
-    "benchmarks/perf_numba.py",
-    "benchmarks/perf_profile.py",
-    "benchmarks/perf_reference.py",
 }
 
 # `identification` modules still reaching into private `jaxgear` names (issue 13: the CLI
