@@ -275,13 +275,14 @@ def to_toml(rig: Rig, *, only=None) -> str:
 
 
 def load_config(text: str, base: Rig | None = None) -> Rig:
-    """A rig from TOML text (``to_toml`` format): the named rig with its values set."""
+    """A rig from TOML text (``to_toml`` format): the named rig (default ``unsw``, as
+    everywhere else) with its values set."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ParameterError(f"config is not valid TOML: {e}") from None
     name = data.pop("rig", None)
-    rig = base if base is not None and name in (None, base.name) else builtin_rig(name or "cwru")
+    rig = base if base is not None and name in (None, base.name) else builtin_rig(name or "unsw")
 
     def walk(node, prefix):
         for k, v in node.items():
