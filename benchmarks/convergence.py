@@ -40,8 +40,6 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxgear import make_plan, squared_envelope_spectrum, welch_psd  # noqa: E402
-from jaxgear._simulate import _decimate  # noqa: E402  (jaxgear's FIR, for the adaptive runs)
-from jaxgear._solver import RK4  # noqa: E402  (the solver inside jaxgear.trajectory)
 
 run = jax.jit(jg.trajectory, static_argnums=3)
 
@@ -230,7 +228,7 @@ def state_scales(r, seed=0, span=0.02, dt=1e-6):
     def go(model, q0):
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(jg.vector_field),
-            RK4(),
+            jg.RK4(),
             0.0,
             n * dt,
             dt,
@@ -288,7 +286,7 @@ def adaptive_solve(r, seed, tol, sq, sv, *, solver, plan, pid, dt0):
         throw=False,
         adjoint=diffrax.DirectAdjoint(),
     )
-    out = _decimate(sol.ys, plan.n_sub)
+    out = jg.decimate(sol.ys, plan.n_sub)
     ok = eq_ok & (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(out))
     st = sol.stats
     return out, ok, st["num_steps"], st["num_accepted_steps"], st["num_rejected_steps"]

@@ -1,7 +1,7 @@
 """The numba anchor (issue 12, item 7): a hand-written numba RK4 of jaxgear's model.
 
 What a performance-minded user without JAX would write: the parameters are read once
-out of `jaxgear._reference.reference_model` (the NumPy oracle, so the DOF order and
+out of `jaxgear.testing.reference_model` (the NumPy oracle, so the DOF order and
 every number follow the rig) into flat arrays, and one ``@njit`` function evaluates
 the whole vector field with scalar loops (sparse K and C rows; Hertz ball contacts
 with clearance and the smooth contact ramp; the Catmull-Rom slip spline; localized
@@ -460,7 +460,7 @@ def forces(t, q, v, m, f, fscal, loss_out):
 def rk4(q0, v0, dt, n_steps, m, sensor, out):
     """Classical RK4 on t_i = i dt; out[i] = sensor acceleration at t_(i+1).
 
-    The stages are jaxgear's (`jaxgear._solver.RK4`) operation for operation. Written
+    The stages are jaxgear's (`jaxgear.RK4`) operation for operation. Written
     with `forces` called directly and the division by the mass in the stage loops:
     the same arithmetic behind a small inlined helper ran at 7.2 instead of 4.5 us per
     step (numba 0.68).
@@ -776,7 +776,7 @@ def main():
     doc["numba_compile_cpu_s"] = round(time.process_time() - c0, 2)
     log(f"numba compiled in {doc['numba_compile_s']} s")
 
-    log("checks against jaxgear._reference:")
+    log("checks against jaxgear.testing (the NumPy oracle):")
     rng = np.random.default_rng(0)
     doc["checks"] = {
         name: check_case(name, r, mod, traj, a.states, check_steps, dt, rng)
@@ -789,7 +789,7 @@ def main():
             with open(a.json, "w") as fh:
                 fh.write(json.dumps(doc, indent=1) + "\n")
         sys.exit(
-            f"perf_numba.py: the numba model disagrees with jaxgear._reference for {bad} "
+            f"perf_numba.py: the numba model disagrees with jaxgear.testing's oracle for {bad} "
             f"(tolerances {FIELD_TOL:g} of the forces, {TRAJ_TOL:g} of the peak); not timing."
         )
 

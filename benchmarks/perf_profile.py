@@ -43,8 +43,6 @@ import dataclasses
 import re
 import statistics
 import time
-from collections.abc import Callable
-from typing import ClassVar
 
 import jax
 
@@ -150,41 +148,6 @@ def loop_cost(fn, model, q0, n: int, repeats: int, batch: int | None = None) -> 
     return out
 
 
-class RK4(diffrax.AbstractSolver):
-    """Classical RK4 for diffrax, as jaxgear's solver does it (written here from public
-    diffrax API: the library's solver class is not public)."""
-
-    term_structure: ClassVar = diffrax.AbstractTerm
-    interpolation_cls: ClassVar[Callable[..., diffrax.LocalLinearInterpolation]] = (
-        diffrax.LocalLinearInterpolation
-    )
-
-    def order(self, terms):
-        return 4
-
-    def init(self, terms, t0, t1, y0, args):
-        return None
-
-    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        h = t1 - t0
-        tm = t0 + 0.5 * h
-
-        def axpy(a, x, y):
-            return jax.tree.map(lambda xi, yi: yi + a * xi, x, y)
-
-        k1 = terms.vf(t0, y0, args)
-        k2 = terms.vf(tm, axpy(0.5 * h, k1, y0), args)
-        k3 = terms.vf(tm, axpy(0.5 * h, k2, y0), args)
-        k4 = terms.vf(t1, axpy(h, k3, y0), args)
-        y1 = jax.tree.map(
-            lambda y, a, b, c, d: y + (h / 6.0) * (a + 2.0 * (b + c) + d), y0, k1, k2, k3, k4
-        )
-        return y1, None, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
-
-    def func(self, terms, t0, y0, args):
-        return terms.vf(t0, y0, args)
-
-
 def stepped(tau, y, args):
     """`jaxgear.vector_field` in step units (time = integer step count * dt)."""
     model, dt = args
@@ -214,7 +177,7 @@ def loop_variants(n: int, sel: int) -> dict:
             )
             sol = diffrax.diffeqsolve(
                 diffrax.ODETerm(stepped),
-                RK4(),
+                jg.RK4(),
                 t0=0.0,
                 t1=float(n),
                 y0=y0,
@@ -279,7 +242,7 @@ def main():
     healthy = jg.build_model(jg.rig("unsw"), slips)
     nb = model.n_blocks  # the bearings alone: no mesh rows in G
     bearings_only = dataclasses.replace(
-        model, meshes=(), g_matrix=model.g_matrix[: 2 * nb], neg_gt=model.neg_gt[:, : 2 * nb]
+        model, meshes=(), incidence=model.incidence[: 2 * nb]
     )
     q_eq, ok = jg.equilibrium(model)
     assert bool(ok), "equilibrium failed"
@@ -300,7 +263,7 @@ def main():
         "empty loop (floor)": (model, lambda m, t, q, v: q),
         "linear products f_static - K q - C v - G^T g": (
             model,
-            lambda m, t, q, v: m.f_static + m.neg_k @ q + m.neg_c @ v + m.neg_gt @ (g0 + t),
+            lambda m, t, q, v: m.f_static + m.neg_k @ q + m.neg_c @ v - (g0 + t) @ m.incidence,
         ),
         "bearing contacts, no faults": (
             bearings_only,

@@ -72,6 +72,7 @@ from ._simulate import DEFAULT_DT as DEFAULT_DT
 from ._simulate import DEFAULT_SETTLE as DEFAULT_SETTLE
 from ._simulate import Plan as Plan
 from ._simulate import Signal as Signal
+from ._simulate import decimate as decimate
 from ._simulate import draw_slips as draw_slips
 from ._simulate import equilibrium as equilibrium
 from ._simulate import load_zone_angle as load_zone_angle

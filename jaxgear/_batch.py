@@ -26,6 +26,7 @@ from ._simulate import (
     PRECISIONS,
     Signal,
     cast_rig,
+    check_precision,
     make_plan,
     trajectory,
 )
@@ -125,8 +126,7 @@ def simulate_batch(
     Raises:
         ParameterError: bad input; SimulationError: a member's solve failed (named).
     """
-    if precision not in PRECISIONS:
-        raise ParameterError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    check_precision(precision)
     stacked = rigs if isinstance(rigs, Rig) else stack_rigs(rigs)
     n = int(jax.tree.leaves(stacked)[0].shape[0])
     first = jax.tree.map(lambda x: x[0], stacked)

@@ -72,8 +72,8 @@ class Model(eqx.Module):
     f_static: Float[Array, " n"]
     neg_k: Float[Array, "n n"]  # -K
     neg_c: Float[Array, "n n"]  # -C
-    neg_gt: Float[Array, "n g"]  # -G^T: contact forces g onto the DOFs
-    g_matrix: Float[Array, "g n"]  # G, shape (2 B + meshes, n)
+    incidence: Float[Array, "g n"]  # G, shape (2 B + meshes, n); -G^T g puts the
+    # contact forces onto the DOFs
     bearings: BearingStack
     meshes: tuple[MeshConstants, ...]
     mesh_rate: Float[Array, ""]  # nominal pinion angular rate [rad/s]
@@ -88,12 +88,6 @@ class Model(eqx.Module):
     @property
     def n_blocks(self) -> int:
         return self.bearings.w_cage.shape[0]
-
-    @property
-    def incidence(self):
-        """G, shape (2 B + meshes, n): G q stacks the bearings' x, then y, shaft minus
-        pedestal displacements and the meshes' deflections."""
-        return self.g_matrix
 
     def contact_forces(self, t, q, v, faults: bool = True):
         """Contact forces g: each bearing's (f_x..., f_y...) on its outer race, then each
@@ -141,12 +135,12 @@ class Model(eqx.Module):
 
     def nonlinear_forces(self, t, q, v, faults: bool = True):
         """Forces of every contact (bearings, meshes, excitation) on every DOF, -G^T g."""
-        return self.neg_gt @ self.contact_forces(t, q, v, faults)
+        return -(self.contact_forces(t, q, v, faults) @ self.incidence)
 
     def forces(self, t, q, v, faults: bool = True):
         """Total force on every DOF [N or N m]: f_static - K q - C v - G^T g."""
         g = self.contact_forces(t, q, v, faults)
-        return self.f_static + self.neg_k @ q + self.neg_c @ v + self.neg_gt @ g
+        return self.f_static + self.neg_k @ q + self.neg_c @ v - g @ self.incidence
 
     def accel(self, t, q, v):
         """Accelerations M^-1 f [m/s^2 or rad/s^2]."""
@@ -260,8 +254,7 @@ def build_model(
         f_static=lin.f_static,
         neg_k=-lin.k,
         neg_c=-lin.c,
-        neg_gt=-jnp.asarray(inc.T),
-        g_matrix=jnp.asarray(inc),
+        incidence=jnp.asarray(inc),
         contact_dofs=frozenset(np.flatnonzero(np.any(inc != 0, axis=0)).tolist()),
         bearings=_stack_bearings(rig, slips),
         meshes=meshes,

@@ -179,7 +179,7 @@ def _lowpass_taps(n_sub: int) -> np.ndarray:
     return h / h.sum()
 
 
-def _decimate(x: Float[Array, " n"], n_sub: int) -> Float[Array, " m"]:
+def decimate(x: Float[Array, " n"], n_sub: int) -> Float[Array, " m"]:
     """Low-pass and keep every n_sub-th sample; x carries the FIR half-length of
     extra samples at both ends, so no output sample sees the record's edge."""
     if n_sub == 1:
@@ -241,13 +241,19 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
     )
     # saved values are at step ends: row i is t = (i + 1) dt
     acc = sol.ys[plan.n_settle - plan.n_pad - 1 : plan.n_steps - 1]
-    out = jax.vmap(lambda x: _decimate(x, plan.n_sub), in_axes=1, out_axes=1)(acc)
+    out = jax.vmap(lambda x: decimate(x, plan.n_sub), in_axes=1, out_axes=1)(acc)
     ok = eq_ok & (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(out))
     return out, ok
 
 
 #: Float precisions `simulate` offers, by name.
 PRECISIONS = {"float64": jnp.float64, "float32": jnp.float32}
+
+
+def check_precision(precision: str) -> None:
+    """Raise `ParameterError` unless ``precision`` is one of `PRECISIONS`."""
+    if precision not in PRECISIONS:
+        raise ParameterError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
 
 
 def cast_rig(rig: Rig, dtype) -> Rig:
@@ -327,8 +333,7 @@ def simulate(
         ParameterError: bad input (named).
         SimulationError: the solve failed or gave non-finite values.
     """
-    if precision not in PRECISIONS:
-        raise ParameterError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    check_precision(precision)
     validate_rig(rig)
     index = dof_index(rig)
     for c in channels:

@@ -30,9 +30,6 @@ ALLOWED_PRIVATE = {
     # times the dataset pipeline's stages one by one (`_Program.compile/compute`,
     # `_create_store`): no public API exposes them
     "benchmarks/dataset.py",
-    # step-size study: re-runs the solver loop itself (`_simulate._decimate`; `RK4` is
-    # public as `jaxgear.RK4`)
-    "benchmarks/convergence.py",
 }
 
 # `identification` modules still reaching into private `jaxgear` names (issue 13: the CLI
