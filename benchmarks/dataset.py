@@ -26,7 +26,8 @@ import jaxgear as jg
 
 # the pipeline's stages, timed one by one: no public API exposes them (allowlisted in
 # tests/test_layering.py)
-from jaxgear._dataset import _create_store, _Program
+from jaxgear.dataset._program import _Program
+from jaxgear.dataset._store import _create_store
 
 SPEC = """
 [dataset]

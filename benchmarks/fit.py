@@ -50,7 +50,6 @@ import numpy as np  # noqa: E402
 import identification as idf  # noqa: E402
 
 DATA = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data"
-G = 9.80665
 
 
 def synthetic(a):
@@ -293,7 +292,7 @@ def methods(a):
 def real(a):
     out = pathlib.Path(a.out_dir)
     rec = jg.load_recording(DATA / "cwru" / "normal_0_97.mat", channel="DE")
-    x = rec.signal * G
+    x = rec.accel
     band = (500.0, 20000.0)
     rig = jg.set_path(jg.rig("cwru"), "operating.shaft_hz", float(rec.shaft_hz))
     target = idf.make_target(x, rec.fs, band=band, nperseg=a.nperseg)
@@ -349,7 +348,7 @@ def real(a):
         angle = jg.load_zone_angle(r, "de") if kind == "outer" else None
         r = jg.with_fault(r, "de", jg.fault(kind, jg.DEFAULT_FAULT_WIDTH[kind], angle=angle))
         sim = jg.simulate(r, duration=a.predict_s, fs=meas.fs, seed=5)
-        dm = jg.diagnose(meas.signal * G, meas.fs, geometry, float(meas.shaft_hz))
+        dm = jg.diagnose(meas.accel, meas.fs, geometry, float(meas.shaft_hz))
         ds = jg.diagnose(sim.accel, sim.fs, geometry, float(meas.shaft_hz))
         lo, hi = max(dm.band_hz[0], ds.band_hz[0]), min(dm.band_hz[1], ds.band_hz[1])
         preds[kind] = {
@@ -359,7 +358,7 @@ def real(a):
             "same_verdict": dm.verdict == ds.verdict,
             "band_overlap_hz": max(0.0, hi - lo),
             "psd_distance_db2_0.5_to_5.4khz": idf.log_psd_distance(
-                sim.accel, meas.signal * G, meas.fs, (500.0, 5400.0), 512
+                sim.accel, meas.accel, meas.fs, (500.0, 5400.0), 512
             ),
         }
     return {

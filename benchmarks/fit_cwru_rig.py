@@ -47,7 +47,6 @@ import numpy as np  # noqa: E402
 import identification as idf  # noqa: E402
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-G = 9.80665  # CWRU records are in g
 INCH = 25.4e-3
 FILES = {
     "97": ("normal_0_97.mat", None, None),
@@ -102,7 +101,7 @@ def main() -> None:
         rec = jg.load_recording(data / file, channel="DE")
         recs[n] = rec
         band, nps = _settings(rec.fs)
-        target = idf.make_target(rec.signal * G, rec.fs, band=band, nperseg=nps)
+        target = idf.make_target(rec.accel, rec.fs, band=band, nperseg=nps)
         d = d48 if rec.fs > 24000 else d12
         r = _rig_for(base, rec, kind, None if size is None else size * INCH)
         r = idf.with_excitation(r, 0.45 * rec.fs)
@@ -162,7 +161,7 @@ def main() -> None:
                 for s in range(a.seeds)
             ]
         )
-        x = rec.signal * G
+        x = rec.accel
         before = idf.log_psd_distance(start, x, rec.fs, t.band, t.nperseg[0])
         after = idf.log_psd_distance(sims, x, rec.fs, t.band, t.nperseg[0])
         misfit[n] = {
@@ -194,7 +193,7 @@ def main() -> None:
                 r = jg.set_path(r, "operating.force_band", float(ref.operating.force_band))
         sim = jg.simulate(r, duration=a.predict_s, fs=rec.fs, dt=a.dt, seed=5)
         shaft = float(rec.shaft_hz)
-        dm = jg.diagnose(rec.signal * G, rec.fs, geometry, shaft)
+        dm = jg.diagnose(rec.accel, rec.fs, geometry, shaft)
         ds = jg.diagnose(sim.accel, sim.fs, geometry, shaft)
         lo, hi = max(dm.band_hz[0], ds.band_hz[0]), min(dm.band_hz[1], ds.band_hz[1])
         preds[n] = {

@@ -9,10 +9,10 @@ import os
 
 from ._fit import DEFAULT_METHOD, METHODS
 
-G = 9.80665  # CWRU and MFPT records are in g
-
 
 def add_parser(sub) -> None:
+    from jaxgear.cli import add_rig_options
+
     p = sub.add_parser(
         "fit",
         help="fit damping and stiffness to a measured recording's spectrum",
@@ -31,19 +31,14 @@ def add_parser(sub) -> None:
             "sharing the parameters (the first is the one --out writes)"
         ),
     )
-    p.add_argument("--rig", help="built-in rig (default: cwru for CWRU files, mfpt, else unsw)")
-    p.add_argument("--config", help="starting parameters (TOML, as 'jaxgear params' prints)")
-    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE")
+    add_rig_options(
+        p,
+        fault="none",
+        rig_help="built-in rig (default: the rig of the record's format, cwru or mfpt, "
+        "else unsw)",
+    )
     p.add_argument("--channel", help="CWRU channel DE/FE/BA or .npz array (default DE/accel)")
     p.add_argument("--fs", type=float, help="sample rate [Hz] (files without one)")
-    p.add_argument("--shaft-hz", type=float, help="shaft speed [Hz] (default: the file's)")
-    p.add_argument(
-        "--fault",
-        default="none",
-        choices=["none", "outer", "inner", "ball"],
-        help="fault on the sensor's bearing during the record (default none)",
-    )
-    p.add_argument("--fault-width-mm", type=float, default=None, help="fault width [mm]")
     p.add_argument(
         "--fault-of",
         action="append",
@@ -60,7 +55,6 @@ def add_parser(sub) -> None:
         action="store_true",
         help="also fit the slot width of the --fault-of records (one width, shared)",
     )
-    p.add_argument("--bearing", help="catalogue bearing for the sensor's block")
     p.add_argument(
         "--params",
         help="comma-separated parameter paths to fit (default: 'jaxgear params --fittable')",
@@ -155,7 +149,7 @@ def _parse_faults(a) -> dict:
 def _record_rig(a, rec, fault, several: bool):
     """The rig of one recording: its speed, and its known fault (--fault-of; with
     several recordings, those without one are healthy)."""
-    from jaxgear.cli import _build_rig
+    from jaxgear.cli import build_rig
 
     b = argparse.Namespace(**vars(a))
     b.shaft_hz = a.shaft_hz if a.shaft_hz is not None else (rec.shaft_hz or None)
@@ -163,13 +157,13 @@ def _record_rig(a, rec, fault, several: bool):
         b.fault, b.fault_width_mm = fault[0], None if fault[1] is None else fault[1] * 1e3
     elif several:
         b.fault, b.fault_width_mm = "none", None
-    return _build_rig(b)[0]
+    return build_rig(b)[0]
 
 
 def _run(a) -> None:
     import jaxgear as jg
     from jaxgear import ParameterError, get_path, make_plan
-    from jaxgear.cli import _say
+    from jaxgear.cli import say
 
     from . import calibrate_excitation, fit, make_target, param_space, with_excitation
 
@@ -186,10 +180,9 @@ def _run(a) -> None:
     rig_name = a.rig
     for k, path in enumerate(a.measured):
         rec = jg.load_recording(path, channel=a.channel, fs=a.fs)
-        scale = G if rec.meta.get("format") in ("cwru", "mfpt") else 1.0
-        x = rec.signal * scale
+        x = rec.accel  # m/s^2, whatever the file's unit (CWRU and MFPT: g)
         if rig_name is None:
-            rig_name = {"cwru": "cwru", "mfpt": "mfpt"}.get(rec.meta.get("format"), "unsw")
+            rig_name = jg.rig_for_format(rec.meta.get("format"))
         a.rig = rig_name
         if len(a.measured) == 1 and a.shaft_hz is None and rec.shaft_hz:
             a.shaft_hz = float(rec.shaft_hz)
@@ -225,7 +218,7 @@ def _run(a) -> None:
     for k, (rig, rec, target) in enumerate(zip(rigs, recs, targets)):
         if not a.no_excitation and rig.operating.force_band == 0:
             rig = with_excitation(rig, band=0.45 * rec.fs)
-            _say("jaxgear: calibrating the broadband excitation level (one simulation)")
+            say("jaxgear: calibrating the broadband excitation level (one simulation)")
             rigs[k] = calibrate_excitation(rig, target, duration=a.duration, seed=a.seed)
     several = len(rigs) > 1
     if a.fit_fault_width:
@@ -239,7 +232,7 @@ def _run(a) -> None:
         for k, m in enumerate(a.measured)
     )
     secs = ", ".join(f"{r.signal.size / r.fs:.2f} s at {r.fs:g} Hz" for r in recs)
-    _say(
+    say(
         f"jaxgear: fitting {space.size} parameters of rig {rigs[0].name!r} to {what} "
         f"({secs}), band {targets[0].band[0]:g}-{targets[0].band[1]:g} Hz, {a.method}, "
         f"{a.seeds} seeds x {a.duration:g} s per step"
@@ -261,25 +254,25 @@ def _run(a) -> None:
         resume=a.resume,
         progress=not a.quiet,
     )
-    _say(
+    say(
         f"jaxgear: {res.message}; loss {res.initial_loss:.4g} -> {res.final_loss:.4g} dB^2 "
         f"(rms {res.initial_loss**0.5:.2f} -> {res.final_loss**0.5:.2f} dB) in "
         f"{res.wall_s:.0f} s"
     )
     if several:
         for m, l0, l1 in zip(a.measured, res.record_losses["initial"], res.record_losses["final"]):
-            _say(f"  {os.path.basename(m)}: rms {l0**0.5:.2f} -> {l1**0.5:.2f} dB")
+            say(f"  {os.path.basename(m)}: rms {l0**0.5:.2f} -> {l1**0.5:.2f} dB")
     for i, p in enumerate(res.paths):
         spread = f"  spread {100 * res.spread[i]:.3g} %" if res.restarts else ""
-        _say(
+        say(
             f"  {p:32s} {res.initial[i]:11.4g} -> {res.fitted[i]:11.4g} {res.units[i]:>6s}  "
             f"std {100 * res.rel_std[i]:.3g} %{spread}  {res.status[i]}"
         )
     for i, p in enumerate(res.paths):
         if res.status_reason[i].startswith("downgraded"):
-            _say(f"jaxgear: {p}: {res.status_reason[i]}")
+            say(f"jaxgear: {p}: {res.status_reason[i]}")
     if not res.converged:
-        _say(
+        say(
             f"jaxgear: warning: the fit did not converge ({res.reason}); every parameter "
             "is 'not converged' and no uncertainty is reported: raise --steps or change "
             "the start"
@@ -294,7 +287,7 @@ def _run(a) -> None:
         raise
     for tmp, final in written:
         os.replace(tmp, final)
-        _say(f"jaxgear: wrote {final}")
+        say(f"jaxgear: wrote {final}")
 
 
 def _write_outputs(a, recs, xs, rigs, targets, res, written, faults) -> None:
@@ -306,7 +299,7 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults) -> None:
     import numpy as np
 
     import jaxgear as jg
-    from jaxgear.cli import _say
+    from jaxgear.cli import say
 
     from ._plot import plot_fit
 
@@ -362,7 +355,7 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults) -> None:
             nperseg=target.nperseg[0],
             title=f"{rig.name} fitted to {os.path.basename(a.measured[0])}",
         )
-        _say(f"jaxgear: plotted ({time.perf_counter() - t0:.0f} s)")
+        say(f"jaxgear: plotted ({time.perf_counter() - t0:.0f} s)")
 
 
 def _tmp_name(path: str) -> str:

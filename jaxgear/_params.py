@@ -18,12 +18,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._errors import ParameterError
-from ._faults import LocalizedFault
-from ._geometry import PROVENANCE as GEOMETRY_PROVENANCE
-from ._mesh import GearMesh
-from ._rig import Rig
-from ._rigs import PROVENANCE
-from ._rigs import rig as builtin_rig
+from ._model.rig import Rig
+from ._physics.faults import LocalizedFault
+from ._physics.geometry import PROVENANCE as GEOMETRY_PROVENANCE
+from ._physics.mesh import GearMesh
+from .rigs._registry import DEFAULT_RIG, RIGS
+from .rigs._registry import rig as builtin_rig
 
 UNITS = {
     "n_balls": "count per row",
@@ -216,11 +216,8 @@ def parse_assignment(text: str) -> tuple[str, object]:
 
 def provenance(rig: Rig, path: str) -> str:
     field = path.rsplit(".", 1)[-1]
-    table = PROVENANCE.get(rig.name, {})
-    if rig.name == "unsw":
-        from ._unsw import unsw_provenance
-
-        table = unsw_provenance()
+    entry = RIGS.get(rig.name)
+    table = entry.provenance if entry is not None else {}
     if path in table:
         return table[path]
     if ".geometry." in path:
@@ -282,7 +279,8 @@ def load_config(text: str, base: Rig | None = None) -> Rig:
     except tomllib.TOMLDecodeError as e:
         raise ParameterError(f"config is not valid TOML: {e}") from None
     name = data.pop("rig", None)
-    rig = base if base is not None and name in (None, base.name) else builtin_rig(name or "unsw")
+    same = base is not None and name in (None, base.name)
+    rig = base if same else builtin_rig(name or DEFAULT_RIG)
 
     def walk(node, prefix):
         for k, v in node.items():

@@ -9,10 +9,10 @@ import pytest
 import scipy.optimize
 
 import jaxgear as jg
-from jaxgear._contact import ball_angles, contact_loads
-from jaxgear._model import build_model
-from jaxgear._rig import Operating, Rig
-from jaxgear._simulate import draw_slips
+from jaxgear._model.compiled import build_model
+from jaxgear._model.rig import Operating, Rig
+from jaxgear._physics.contact import ball_angles, contact_loads
+from jaxgear._sim.simulate import draw_slips
 
 
 def _force(g, dx, dy, sharpness=None):

@@ -26,9 +26,11 @@ import xarray as xr
 import zarr
 
 import jaxgear as jg
-from jaxgear import _dataset as D
+import jaxgear.dataset as D
 from jaxgear import cli
-from jaxgear._faults import ROUGHNESS_KNOTS
+from jaxgear._physics.faults import ROUGHNESS_KNOTS
+from jaxgear.dataset._program import TRACES
+from jaxgear.dataset._spec import _version
 
 KINDS = ["none", "outer", "inner", "ball"]
 WIDTHS = [0.1e-3, 0.2e-3, 0.3e-3, 0.4e-3]  # m; all narrower than the 6205's 7.94 mm ball
@@ -70,7 +72,7 @@ def _attrs(path) -> dict:
 SHARDED = """
 import json, pathlib, sys
 import jax, numpy as np, zarr
-from jaxgear._dataset import build_dataset, generate_sample
+from jaxgear.dataset import build_dataset, generate_sample
 spec, out = pathlib.Path(sys.argv[1]).read_text(), sys.argv[2]
 build_dataset(spec, out, progress=False)
 x = generate_sample(out, 37)
@@ -115,7 +117,7 @@ def runs(tmp_path_factory):
             },
         ),
     }
-    traces_before = sum(D.TRACES.values())
+    traces_before = sum(TRACES.values())
     ref = d / "reference.zarr"
     report = D.build_dataset(SPEC, ref, progress=False)
     try:
@@ -146,7 +148,7 @@ def test_labels_match_the_parameters(runs):
     ds = D.open_dataset(runs["ref"]).load()
     assert runs["report"].computed == 4 and runs["report"].skipped == 0
     assert ds.signals.shape == (64, 1, 120) and list(ds.channel.values) == ["de.res_y"]
-    assert ds.attrs["fs"] == 12000.0 and ds.attrs["jaxgear_version"] == D._version()
+    assert ds.attrs["fs"] == 12000.0 and ds.attrs["jaxgear_version"] == _version()
     grid = list(itertools.product(KINDS, WIDTHS, SEEDS))  # the last key varies fastest
     de = list(ds.bearing.values).index("de")
     for i, (kind, width, seed) in enumerate(grid):
@@ -373,7 +375,7 @@ def test_readers(runs):
 def test_compiled_once(runs):
     """Every in-process chunk above (reference, regenerations, noisy, failing, resume)
     ran one compilation: fault kind, seeds and values are runtime data."""
-    assert sum(D.TRACES.values()) - runs["traces_before"] == 1
+    assert sum(TRACES.values()) - runs["traces_before"] == 1
 
 
 # ------------------------------------------------------------ validation (no simulation)

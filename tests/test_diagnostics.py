@@ -10,10 +10,10 @@ import pytest
 import scipy.signal
 
 import jaxgear as jg
-from jaxgear._diagnostics import diagnose, estimate_shaft_speed
-from jaxgear._kurtogram import kurtogram, spectral_kurtosis
-from jaxgear._loaders import load
 from jaxgear.cli import main
+from jaxgear.diagnostics._kurtogram import kurtogram, spectral_kurtosis
+from jaxgear.diagnostics._loaders import load
+from jaxgear.diagnostics._verdict import diagnose, estimate_shaft_speed
 
 
 def _impulses_in_noise(fs=12000.0, f_res=3000.0, period=0.01, n=2**15, snr=1.0, seed=0):
@@ -163,7 +163,7 @@ def test_cli_diagnose_writes_json(data_dir, tmp_path, capsys):
 
 
 def test_prewhitening_flattens_the_spectrum_and_orders_scale():
-    from jaxgear._diagnostics import orders, prewhiten
+    from jaxgear.diagnostics._verdict import orders, prewhiten
 
     x = np.convolve(np.random.default_rng(4).normal(size=4096), [1.0, 0.9, 0.5], mode="same")
     mag = np.abs(np.fft.fft(prewhiten(x)))
@@ -172,7 +172,7 @@ def test_prewhitening_flattens_the_spectrum_and_orders_scale():
 
 
 def test_psd_comparison_plot(tmp_path):
-    from jaxgear._plot import plot_psd_comparison
+    from jaxgear.diagnostics._plot import plot_psd_comparison
 
     rng = np.random.default_rng(5)
     plot_psd_comparison(

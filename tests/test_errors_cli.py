@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import jaxgear as jg
-from jaxgear import _plot
 from jaxgear.cli import main
+from jaxgear.diagnostics import _plot
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
@@ -244,7 +244,7 @@ def test_quiet_record_gives_verdict_none_with_finite_json(files, tmp_path, monke
 
 def test_diagnose_api_never_returns_nan():
     """The library call, with a given band too (its kurtosis used to be NaN)."""
-    from jaxgear._diagnostics import diagnose
+    from jaxgear.diagnostics._verdict import diagnose
 
     x = np.random.default_rng(1).normal(size=6000)
     d = diagnose(x, 12000.0, jg.bearing("skf6205"), 30.0, band=(2000.0, 4000.0))

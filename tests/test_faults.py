@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import jaxgear as jg
-from jaxgear._faults import ROUGHNESS_KNOTS, contact_loss, profile
+from jaxgear._physics.faults import ROUGHNESS_KNOTS, contact_loss, profile
 
 
 def test_paper_ball_fault_depths_and_widths():
@@ -121,7 +121,7 @@ def _loss_fault_over_time(f, t, g, shaft_hz=10.0):
     """Loss of contact of every ball under fault ``f`` at times t, no slip."""
     import jax
 
-    from jaxgear._kinematics import cage_ratio, spin_ratio
+    from jaxgear._physics.kinematics import cage_ratio, spin_ratio
 
     ws = 2 * np.pi * shaft_hz
 

@@ -8,7 +8,7 @@ import scipy.optimize
 import scipy.special
 
 import jaxgear as jg
-from jaxgear._geometry import hertz_kb
+from jaxgear._physics.geometry import hertz_kb
 
 
 @pytest.mark.parametrize(

@@ -20,8 +20,8 @@ import pytest
 import identification as idf
 import jaxgear as jg
 from identification import _fit, with_excitation
-from jaxgear._excitation import draw_excitation, excitation_force
 from jaxgear._params import get_path, load_config
+from jaxgear._physics.excitation import draw_excitation, excitation_force
 
 FS = 48000.0
 BAND = (500.0, 20000.0)

@@ -32,11 +32,9 @@ ALLOWED_PRIVATE = {
     "benchmarks/dataset.py",
 }
 
-# `identification` modules still reaching into private `jaxgear` names (issue 13: the CLI
-# subcommands are to share one set of rig options, which then becomes public).
-ALLOWED_IDENTIFICATION = {
-    "identification/_cli.py",  # the CLI's shared rig options: jaxgear.cli._build_rig, _say
-}
+# `identification` modules still reaching into private `jaxgear` names (none: the CLI's rig
+# options are public as `jaxgear.cli.add_rig_options` / `build_rig`).
+ALLOWED_IDENTIFICATION: set[str] = set()
 
 # names exported under another name before the rule "no renames on export" (kept: users
 # and tests call them)
@@ -117,7 +115,7 @@ def _rel(p: pathlib.Path) -> str:
 def test_the_checker_finds_every_form():
     src = """
 import jaxgear as jg
-import jaxgear._simulate
+import jaxgear._sim.simulate
 import identification as idf
 from jaxgear._params import set_path
 from jaxgear import _xla
@@ -143,45 +141,66 @@ def test_notebooks_and_benchmarks_use_public_names(path):
     assert not found, f"{_rel(path)} uses private names: " + "; ".join(found)
 
 
-# jaxgear's layers, lowest first (ARCHITECTURE.md): a module imports only from its own
-# layer or the ones before it. Modules not listed are not checked.
+# jaxgear's layers, lowest first (ARCHITECTURE.md), by the first part of a module's path
+# under jaxgear/ (a subpackage, or a top-level module): a module imports only from its
+# own layer or the ones before it.
 LAYERS = (
-    # element laws
-    ("_errors", "_geometry", "_kinematics", "_contact", "_slip", "_faults", "_mesh",
-     "_mesh_stiffness", "_excitation"),
-    ("_components", "_rig", "_params"),  # components and assembly
-    ("_model",),  # the compiled model
-    ("_simulate", "_solver", "_batch", "_xla"),  # simulation
-    ("_rigs", "_unsw"),  # built-in rigs
-    ("_loaders", "_spectra", "_kurtogram", "_diagnostics", "_plot"),  # diagnostics
-    ("_dataset", "_dataset_cli"),  # datasets
-    ("_reference", "testing"),  # the test oracle
+    ("_errors", "_xla"),  # the error hierarchy; XLA flags (set before JAX computes)
+    ("_physics",),  # element laws: geometry, kinematics, contact, slip, faults, mesh
+    ("_model",),  # components, the rig, the compiled model
+    ("_sim",),  # solver, plan, equilibrium, trajectory, simulate, batches
+    ("_params", "rigs"),  # dotted paths, TOML, provenance; the rig registry
+    ("diagnostics", "dataset"),  # signal processing and verdicts; Monte-Carlo datasets
+    ("testing",),  # the NumPy/SciPy test oracle
     ("cli", "__init__"),  # entry points
 )  # fmt: skip
-# (importer, imported) pairs allowed against the order, with the reason
-UPWARD_EXCEPTIONS = {
-    ("_params", "_rigs"),  # `to_toml` / `load_config` read the rigs' provenance and builders
-    ("_params", "_unsw"),  # the UNSW provenance table (inside `provenance`)
-}
+
+
+def _layer_key(path: pathlib.Path) -> str:
+    """``jaxgear/_physics/faults.py`` -> ``_physics``; ``jaxgear/_params.py`` -> ``_params``."""
+    rel = path.relative_to(REPO / "jaxgear").with_suffix("").parts
+    return rel[0]
+
+
+def _imported_keys(path: pathlib.Path):
+    """(line, layer key) of every jaxgear module that ``path`` imports, anywhere in it."""
+    here = list(path.relative_to(REPO).with_suffix("").parts)[:-1]  # its package
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = here[: len(here) - node.level + 1]
+                parts = base + (node.module.split(".") if node.module else [])
+                targets = [parts] if node.module else [parts + [a.name] for a in node.names]
+            else:
+                targets = [node.module.split(".")] if node.module else []
+        elif isinstance(node, ast.Import):
+            targets = [a.name.split(".") for a in node.names]
+        else:
+            continue
+        for t in targets:
+            if t[0] == "jaxgear" and len(t) > 1:
+                yield node.lineno, t[1]
+
+
+def test_the_layer_walker_resolves_relative_imports(tmp_path):
+    keys = dict(_imported_keys(REPO / "jaxgear" / "_sim" / "simulate.py"))
+    assert "_model" in set(keys.values()) and "_physics" in set(keys.values())
 
 
 def test_jaxgear_layers_import_downwards():
     layer = {m: i for i, names in enumerate(LAYERS) for m in names}
-    bad = []
-    for path in sorted(REPO.glob("jaxgear/*.py")):
-        me = path.stem
-        for node in ast.walk(ast.parse(path.read_text())):
-            if not isinstance(node, ast.ImportFrom) or not node.module:
-                continue
-            if node.level == 1:
-                dep = node.module.split(".")[0]
-            elif node.module.startswith("jaxgear."):
-                dep = node.module.split(".")[1]
-            else:
-                continue
-            if me in layer and dep in layer and layer[dep] > layer[me]:
-                if (me, dep) not in UPWARD_EXCEPTIONS:
-                    bad.append(f"{me} -> {dep} (line {node.lineno})")
+    bad, unknown = [], set()
+    for path in sorted(REPO.glob("jaxgear/**/*.py")):
+        me = _layer_key(path)
+        if me not in layer:
+            unknown.add(me)
+            continue
+        for line, dep in _imported_keys(path):
+            if dep in layer and layer[dep] > layer[me]:
+                bad.append(f"{_rel(path)} -> {dep} (line {line})")
+            elif dep not in layer:
+                unknown.add(dep)
+    assert not unknown, f"modules in no layer (add them to LAYERS): {sorted(unknown)}"
     assert not bad, "imports against the layer order: " + "; ".join(bad)
 
 

@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxgear._mesh import build_table, mesh_stiffness
-from jaxgear._mesh_stiffness import contact_ratio, mesh_table, pair_stiffness
+from jaxgear._physics.mesh import build_table, mesh_stiffness
+from jaxgear._physics.mesh_stiffness import contact_ratio, mesh_table, pair_stiffness
 
 Z, M, A, B = 32, 3e-3, math.radians(20.0), 20e-3
 LOADS = (300.0, 1000.0, 3000.0)
@@ -65,7 +65,7 @@ def test_spline_interpolates_and_is_periodic():
 
 def test_root_crack_weakens_only_the_cracked_tooth_mesh_cycle():
     import jaxgear as jg
-    from jaxgear._mesh import mesh_force
+    from jaxgear._physics.mesh import mesh_force
 
     mesh = jg.rig("unsw").meshes["mesh"]
     cracked = eqx_replace(mesh, crack_ratio=0.5, fault_tooth=3.0)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import jaxgear as jg
-from jaxgear._reference import reference_model
-from jaxgear._simulate import cast_rig
+from jaxgear._sim.simulate import cast_rig
+from jaxgear.testing.reference import reference_model
 
 
 def _names(rig):

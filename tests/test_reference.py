@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 import jaxgear as jg
-from jaxgear._excitation import draw_excitation
-from jaxgear._model import build_model
-from jaxgear._reference import reference_equilibrium, reference_model, reference_solve
-from jaxgear._simulate import draw_slips, static_equilibrium, vector_field
+from jaxgear._model.compiled import build_model
+from jaxgear._physics.excitation import draw_excitation
+from jaxgear._sim.simulate import draw_slips, static_equilibrium, vector_field
+from jaxgear.testing.reference import reference_equilibrium, reference_model, reference_solve
 
 RTOL = 1e-9
 N_STATES = 20

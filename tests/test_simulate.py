@@ -15,9 +15,9 @@ import pytest
 import scipy.integrate
 
 import jaxgear as jg
-from jaxgear._model import build_model
-from jaxgear._rig import dof_index
-from jaxgear._simulate import (
+from jaxgear._model.compiled import build_model
+from jaxgear._model.rig import dof_index
+from jaxgear._sim.simulate import (
     draw_slips,
     make_plan,
     run,

@@ -9,8 +9,8 @@ import pytest
 import scipy.signal
 
 import jaxgear as jg
-from jaxgear._faults import ROUGHNESS_KNOTS
-from jaxgear._simulate import make_plan, run, trajectory
+from jaxgear._physics.faults import ROUGHNESS_KNOTS
+from jaxgear._sim.simulate import make_plan, run, trajectory
 
 FS = 48000.0
 BAND = (12000.0, 18000.0)  # around the 15 kHz bearing resonance (seed s5.1)

@@ -10,10 +10,10 @@ import pytest
 import scipy.linalg
 
 import jaxgear as jg
-from jaxgear._model import build_model
-from jaxgear._rig import assemble
-from jaxgear._simulate import draw_slips, static_equilibrium, vector_field
-from jaxgear._solver import RK4
+from jaxgear._model.compiled import build_model
+from jaxgear._model.rig import assemble
+from jaxgear._sim.simulate import draw_slips, static_equilibrium, vector_field
+from jaxgear._sim.solver import RK4
 from jaxgear.cli import main
 
 

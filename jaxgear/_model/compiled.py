@@ -1,0 +1,264 @@
+"""The compiled model of one run: a rig's parameters stacked for the time loop.
+
+A `Rig` is written for people: named blocks, meshes and springs, each with its own
+parameters. The time loop wants the opposite: few, large array operations. `build_model`
+turns a rig (with its slip draws and excitation) into a `Model` once per run, outside
+the loop:
+
+- the linear part as one matrix, ``op = [-K | -C | -G^T]``, so that the force on every
+  DOF is ``f_static + op @ [q; v; g]``, where ``g`` holds the contact forces (each
+  bearing's f_x, f_y and each mesh's line-of-action force) and ``G`` is their
+  incidence: ``G @ q`` gives each bearing's shaft-minus-pedestal displacement and each
+  mesh's deflection (a constant of the rig's structure);
+- all bearing blocks stacked along a block axis (ball axis padded to the largest
+  count and masked), so every bearing is one vectorised evaluation of the same law;
+- every fault of every bearing on one flat fault axis, precomputed (`fault_arrays`);
+- each mesh at its constant load (`mesh_constants`);
+- everything that depends only on parameters (cage and spin rates, cos of the contact
+  angle, 1/sharpness, padded slip knots) computed here, not in the loop.
+
+The element laws stay where they are written and tested (``_contact.py``,
+``_faults.py``, ``_slip.py``, ``_mesh.py``); this module only arranges their inputs.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._physics.contact import ball_forces, rotate_balls
+from .._physics.excitation import Excitation, excitation_force
+from .._physics.faults import FaultArrays, fault_arrays, fault_loss
+from .._physics.kinematics import cage_ratio, spin_ratio
+from .._physics.mesh import MeshConstants, mesh_constants, mesh_force_at
+from .._physics.slip import SlipPattern, padded_knots, slip_from_padded
+from .rig import Rig, assemble, dof_index
+
+
+class BearingStack(eqx.Module):
+    """Every bearing of a rig along a leading block axis (B blocks, N ball slots)."""
+
+    cos_base: Float[Array, "B N"]  # cos, sin of the balls' nominal spacing angles
+    sin_base: Float[Array, "B N"]
+    base: Float[Array, "B N"]
+    w_cage: Float[Array, " B"]  # cage, shaft and spin angular rates [rad/s]
+    w_shaft: Float[Array, " B"]
+    w_spin: Float[Array, " B"]
+    cage0: Float[Array, ""]
+    cos_alpha: Float[Array, "B 1"]
+    clearance: Float[Array, "B 1"]
+    load_factor: Float[Array, "B N"]  # rows kb cos(alpha); 0 on padded ball slots
+    eps: Float[Array, "B 1"]  # 1 / sharpness [m]
+    slip_knots: Float[Array, "B K N"]  # padded periodic knots (`padded_knots`)
+    slip_scale: Float[Array, " B"]  # slip fraction * 2 pi / n_balls [rad]
+    faults: FaultArrays | None  # every fault on one axis (None: no fault slots)
+    fault_block: tuple[int, ...] = eqx.field(static=True)  # block of each fault
+    exponent: object = eqx.field(static=True)  # load exponent: one float, or per block
+
+
+class Model(eqx.Module):
+    """A rig ready for the time loop (see the module docstring). Pure; jit/vmap it.
+
+    The linear part is kept as three products, -K q - C v - G^T g: measured faster on
+    the CPU than one product with [-K | -C | -G^T] (0.17 against 0.22 us for the UNSW
+    rig). G q is a product too, not index gathers: gathers are a little cheaper forward
+    (0.03 against 0.09 us) but their transpose in reverse mode is a scatter, which made
+    `jax.grad` through a CWRU run 25x the forward run instead of 3.6x."""
+
+    inv_mass: Float[Array, " n"]
+    f_static: Float[Array, " n"]
+    neg_k: Float[Array, "n n"]  # -K
+    neg_c: Float[Array, "n n"]  # -C
+    incidence: Float[Array, "g n"]  # G, shape (2 B + meshes, n); -G^T g puts the
+    # contact forces onto the DOFs
+    bearings: BearingStack
+    meshes: tuple[MeshConstants, ...]
+    mesh_rate: Float[Array, ""]  # nominal pinion angular rate [rad/s]
+    excitation: Excitation | None
+    k_contact: Float[Array, " g"]  # linearised contact stiffnesses (equilibrium's start)
+    contact_dofs: frozenset = eqx.field(static=True)  # DOFs that some contact touches
+
+    @property
+    def n(self) -> int:
+        return self.inv_mass.shape[0]
+
+    @property
+    def n_blocks(self) -> int:
+        return self.bearings.w_cage.shape[0]
+
+    def contact_forces(self, t, q, v, faults: bool = True):
+        """Contact forces g: each bearing's (f_x..., f_y...) on its outer race, then each
+        mesh's line-of-action force [N]. ``faults=False`` (static) leaves every bearing
+        and tooth fault out."""
+        b, nb = self.bearings, self.n_blocks
+        rel = self.incidence @ q
+        dx, dy = rel[:nb], rel[nb : 2 * nb]
+        cage = b.w_cage * t + b.cage0
+        slip = jax.vmap(slip_from_padded)(b.slip_knots, b.slip_scale, cage)
+        cos_phi, sin_phi = rotate_balls(b.cos_base, b.sin_base, cage, slip)
+        loss = 0.0
+        if faults and b.faults is not None:
+            phi = b.base + cage[:, None] + slip
+            if b.fault_block == tuple(range(nb)):  # one fault slot per block: no gather
+                loss = fault_loss(b.faults, phi, b.w_shaft * t, b.w_spin * t)
+            else:
+                fb = np.asarray(b.fault_block, dtype=int)
+                per_fault = fault_loss(b.faults, phi[fb], b.w_shaft[fb] * t, b.w_spin[fb] * t)
+                loss = jax.ops.segment_sum(per_fault, fb, num_segments=nb)
+        fx, fy = ball_forces(
+            dx[:, None],
+            dy[:, None],
+            cos_phi,
+            sin_phi,
+            loss,
+            b.cos_alpha,
+            b.clearance,
+            b.load_factor,
+            b.exponent,
+            b.eps,
+        )
+        if self.excitation is not None:  # on the shaft: opposite to the contact force
+            fe = excitation_force(self.excitation, t)
+            fx, fy = fx - fe[:, 0], fy - fe[:, 1]
+        g = [fx, fy]
+        if self.meshes:
+            angle = self.mesh_rate * t
+            fm = []
+            rel_v = self.incidence[2 * nb :] @ v
+            for i, mc in enumerate(self.meshes):
+                fm.append(mesh_force_at(mc, angle, rel[2 * nb + i], rel_v[i], faults))
+            g.append(jnp.stack(fm))
+        return jnp.concatenate(g)
+
+    def nonlinear_forces(self, t, q, v, faults: bool = True):
+        """Forces of every contact (bearings, meshes, excitation) on every DOF, -G^T g."""
+        return -(self.contact_forces(t, q, v, faults) @ self.incidence)
+
+    def forces(self, t, q, v, faults: bool = True):
+        """Total force on every DOF [N or N m]: f_static - K q - C v - G^T g."""
+        g = self.contact_forces(t, q, v, faults)
+        return self.f_static + self.neg_k @ q + self.neg_c @ v - g @ self.incidence
+
+    def accel(self, t, q, v):
+        """Accelerations M^-1 f [m/s^2 or rad/s^2]."""
+        return self.forces(t, q, v) * self.inv_mass
+
+    def accel_of(self, t, q, v, sel: np.ndarray):
+        """Accelerations of the DOFs ``sel`` (static indices); DOFs that no contact
+        touches are computed from their springs alone."""
+        if self.contact_dofs.isdisjoint(np.asarray(sel).tolist()):
+            f = self.f_static[sel] + self.neg_k[sel] @ q + self.neg_c[sel] @ v
+            return f * self.inv_mass[sel]
+        return self.accel(t, q, v)[sel]
+
+
+def _incidence(rig: Rig, index: dict[str, int]) -> np.ndarray:
+    """G: rows shaft_x - ped_x of each block, then the y rows, then each mesh's
+    deflection rb1 th1 - rb2 th2 + y1 - y2 (a constant of the structure)."""
+    names = list(rig.blocks)
+    rows = np.zeros((2 * len(names) + len(rig.meshes), len(index)))
+    for a, ax in enumerate("xy"):
+        for j, name in enumerate(names):
+            rows[a * len(names) + j, index[f"{name}.shaft_{ax}"]] = 1.0
+            rows[a * len(names) + j, index[f"{name}.ped_{ax}"]] = -1.0
+    for i, m in enumerate(rig.meshes.values()):
+        rb1, rb2 = m.base_radii
+        r = rows[2 * len(names) + i]
+        r[index[m.pinion_rot]] += rb1
+        r[index[m.gear_rot]] -= rb2
+        r[index[m.pinion_y]] += 1.0
+        r[index[m.gear_y]] -= 1.0
+    return rows
+
+
+def _stack_bearings(rig: Rig, slips: dict[str, SlipPattern]) -> BearingStack:
+    blocks = list(rig.blocks.values())
+    n_max = max(b.geometry.n_balls for b in blocks)
+    w0 = 2.0 * jnp.pi * rig.operating.shaft_hz
+    slot = np.arange(n_max)
+    base = np.stack([2.0 * np.pi * slot / b.geometry.n_balls for b in blocks])
+    live = np.stack([slot < b.geometry.n_balls for b in blocks])
+    base = np.where(live, base, 0.0)
+
+    def col(f):
+        return jnp.stack([jnp.asarray(f(b), dtype=float) for b in blocks])
+
+    ws = w0 * col(lambda b: b.speed_ratio)
+    cos_a = col(lambda b: jnp.cos(b.geometry.contact_angle))
+    factor = col(lambda b: b.geometry.rows * b.geometry.kb) * cos_a
+    exps = {b.geometry.exponent for b in blocks}
+    exponent = exps.pop() if len(exps) == 1 else jnp.asarray(
+        [[b.geometry.exponent] for b in blocks]
+    )
+
+    def pad_balls(x):  # (..., n) -> (..., n_max) with zeros
+        return jnp.pad(x, [(0, 0)] * (x.ndim - 1) + [(0, n_max - x.shape[-1])])
+
+    knots = jnp.stack([pad_balls(padded_knots(slips[name])) for name in rig.blocks])
+    # faults: every block's fault slots on one axis, roughness knots padded alike
+    parts, owner = [], []
+    r_knots = max(b.fault.roughness.shape[-1] for b in blocks)
+    for j, b in enumerate(blocks):
+        f = b.fault
+        if f.kind.shape[0] == 0:
+            continue
+        if f.roughness.shape[-1] < r_knots:
+            f = eqx.tree_at(
+                lambda x: x.roughness,
+                f,
+                jnp.pad(f.roughness, ((0, 0), (0, r_knots - f.roughness.shape[-1]))),
+            )
+        parts.append(fault_arrays(f, b.geometry, n_max))
+        owner += [j] * f.kind.shape[0]
+    faults = jax.tree.map(lambda *x: jnp.concatenate(x), *parts) if parts else None
+    return BearingStack(
+        cos_base=jnp.asarray(np.cos(base)),
+        sin_base=jnp.asarray(np.sin(base)),
+        base=jnp.asarray(base),
+        w_cage=col(lambda b: cage_ratio(b.geometry)) * ws,
+        w_shaft=ws,
+        w_spin=col(lambda b: spin_ratio(b.geometry)) * ws,
+        cage0=rig.operating.cage_angle0,
+        cos_alpha=cos_a[:, None],
+        clearance=col(lambda b: b.geometry.clearance)[:, None],
+        load_factor=factor[:, None] * jnp.asarray(live, dtype=float),
+        eps=1.0 / col(lambda b: b.sharpness)[:, None],
+        slip_knots=knots,
+        slip_scale=col(lambda b: b.slip_fraction)
+        * jnp.asarray([2.0 * np.pi / b.geometry.n_balls for b in blocks]),
+        faults=faults,
+        fault_block=tuple(owner),
+        exponent=exponent,
+    )
+
+
+def build_model(
+    rig: Rig, slips: dict[str, SlipPattern], excitation: Excitation | None = None
+) -> Model:
+    """The `Model` of ``rig`` with slip patterns ``slips`` (`draw_slips`) and the random
+    bearing excitation ``excitation`` (or None). Pure: call it inside jit/vmap."""
+    lin, index = assemble(rig), dof_index(rig)
+    inc = _incidence(rig, index)
+    load = jnp.abs(rig.operating.load_torque)
+    meshes = tuple(mesh_constants(m, load / m.base_radii[1]) for m in rig.meshes.values())
+    # linearised contacts for the equilibrium's first guess: about n/2 balls loaded,
+    # 1.5 kb d^0.5 at d ~ 2 um; each mesh at its mean tabulated stiffness
+    kl = [0.75 * b.geometry.n_balls * b.geometry.rows * b.geometry.kb * 2e-6**0.5
+          for b in rig.blocks.values()]
+    km = [jnp.mean(m.table.coef[:, 3, :]) for m in rig.meshes.values()]
+    return Model(
+        inv_mass=1.0 / lin.mass,
+        f_static=lin.f_static,
+        neg_k=-lin.k,
+        neg_c=-lin.c,
+        incidence=jnp.asarray(inc),
+        contact_dofs=frozenset(np.flatnonzero(np.any(inc != 0, axis=0)).tolist()),
+        bearings=_stack_bearings(rig, slips),
+        meshes=meshes,
+        mesh_rate=2.0 * jnp.pi * rig.operating.shaft_hz,
+        excitation=excitation,
+        k_contact=jnp.stack([jnp.asarray(k, dtype=float) for k in kl + kl + km]),
+    )

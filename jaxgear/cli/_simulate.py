@@ -1,0 +1,145 @@
+"""``jaxgear simulate``: simulate a rig and write the sensor signal (.npz) and a figure."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+from ._options import add_rig_options, build_rig, say
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser("simulate", help="simulate a rig and write the sensor signal")
+    add_rig_options(s, fault="ball")
+    s.add_argument("--seed", type=int, default=0, help="slip seed (0); noise uses seed+1")
+    s.add_argument("--duration", type=float, default=1.0, help="recorded duration [s] (1.0)")
+    s.add_argument("--fs", type=float, default=48000.0, help="output sample rate [Hz] (48000)")
+    s.add_argument("--dt", type=float, default=None, help="largest integration step [s]")
+    s.add_argument("--noise", type=float, default=0.0, help="white noise std [m/s^2] (0)")
+    s.add_argument(
+        "--precision",
+        default="float64",
+        choices=["float64", "float32"],
+        help="float precision of the solve (float64, validated; float32 is faster)",
+    )
+    s.add_argument("--out", default="jaxgear_signal.npz", help="output .npz (jaxgear_signal.npz)")
+    s.add_argument(
+        "--plot", default=None, help="figure path (default: --out with .png); 'none' for no figure"
+    )
+    s.set_defaults(handler=run)
+
+
+MAX_SAMPLES = 10**8  # output samples of one simulate run (0.75 GiB of float64)
+RATE_FRACTION_FS = 0.15  # fault and mesh lines below 0.15 fs: 3 harmonics under 0.45 fs
+STEPS_PER_PERIOD = 50  # integration steps per period of the fastest fault or mesh line
+
+
+def _check_rates(rig, fs: float, dt: float) -> None:
+    """The fastest characteristic line (BPFO, BPFI, 2xBSF of every bearing; the mesh
+    frequency) must lie well below the output Nyquist and the integration rate."""
+    import jaxgear as jg
+
+    from ..diagnostics._loaders import check_number
+
+    shaft = check_number(float(rig.operating.shaft_hz), "shaft speed operating.shaft_hz")
+    lines = []
+    for name, b in rig.blocks.items():
+        ff = jg.fault_frequencies(b.geometry, shaft * float(b.speed_ratio)).as_dict()
+        lines += [(float(ff[k]), f"{k.upper()} of bearing {name}") for k in ("bpfo", "bpfi")]
+        lines.append((float(ff["2xbsf"]), f"2xBSF of bearing {name}"))
+    lines += [(m.z1 * shaft, f"mesh frequency of {name}") for name, m in rig.meshes.items()]
+    f, what = max(lines)
+    limit = min(RATE_FRACTION_FS * fs, 1.0 / (STEPS_PER_PERIOD * dt))
+    if f > limit:
+        raise jg.ParameterError(
+            f"shaft speed operating.shaft_hz = {shaft:g} Hz puts the {what} at {f:.4g} Hz; "
+            f"it must stay below {RATE_FRACTION_FS:g} fs = {RATE_FRACTION_FS * fs:.4g} Hz "
+            f"(harmonics under the output Nyquist) and 1/({STEPS_PER_PERIOD} dt) = "
+            f"{1 / (STEPS_PER_PERIOD * dt):.4g} Hz: lower --shaft-hz or raise --fs"
+        )
+
+
+def run(a) -> None:
+    import numpy as np
+
+    import jaxgear as jg
+
+    from .._model.rig import resonance_hz, validate_rig
+    from .._params import to_dict
+    from .._sim.simulate import make_plan
+    from ..diagnostics._loaders import AtomicOutputs, check_number, check_output
+    from ..diagnostics._plot import plot_signal
+
+    # every input and output is checked before any work
+    check_number(a.duration, "--duration")
+    check_number(a.fs, "--fs")
+    check_number(a.dt, "--dt")
+    check_number(a.noise, "--noise", strict=False)
+    n_out = a.duration * a.fs
+    if n_out > MAX_SAMPLES:
+        raise jg.ParameterError(
+            f"--duration {a.duration:g} s at --fs {a.fs:g} Hz is {n_out:.3g} samples "
+            f"({8 * n_out / 2**30:.3g} GiB); one run is limited to {MAX_SAMPLES:.0e} samples "
+            f"({8 * MAX_SAMPLES / 2**30:.2g} GiB): shorten --duration, lower --fs, or build "
+            "a dataset (jaxgear dataset) of shorter records"
+        )
+    check_output(a.out, "--out", suffixes=(".npz",))
+    plot = a.out[: -len(".npz")] + ".png" if a.plot is None else a.plot
+    if plot.lower() != "none":
+        check_output(plot, "--plot", figure=True)
+    rig, block = build_rig(a)
+    kw = {} if a.dt is None else {"dt": a.dt}
+    _, dt_used = make_plan(a.duration, a.fs, channels=(rig.sensor,), **kw)  # bad sizes fail here
+    validate_rig(rig)  # every parameter's range, before the announcement below
+    _check_rates(rig, a.fs, dt_used)
+    say(
+        f"jaxgear: simulating {a.duration:g} s of rig {rig.name!r} "
+        f"({a.fault} fault) at fs={a.fs:g} Hz; the first run of a shape compiles (~15 s)"
+    )
+    if not jg.xla_flags_active():
+        say(
+            "jaxgear: note: running without the XLA loop setting (JAXGEAR_XLA_FLAGS=0 or a "
+            "conflicting XLA_FLAGS): about 10x slower on the CPU; see "
+            "jaxgear.recommended_xla_flags()"
+        )
+    t0 = time.perf_counter()
+    sig = jg.simulate(
+        rig,
+        duration=a.duration,
+        fs=a.fs,
+        seed=a.seed,
+        noise_std=a.noise,
+        precision=a.precision,
+        **kw,
+    )
+    say(f"jaxgear: done in {time.perf_counter() - t0:.1f} s (compile + run)")
+    geometry = rig.blocks[block].geometry
+    speed = float(rig.operating.shaft_hz * rig.blocks[block].speed_ratio)
+    freqs = jg.fault_frequencies(geometry, speed)
+    meta = {
+        **sig.meta,
+        "jaxgear_version": jg.__version__,
+        "fault": {"type": a.fault, "block": block, **to_dict(rig.blocks[block].fault)},
+        "fault_frequencies_hz": freqs.as_dict(),
+        "params": to_dict(rig),
+    }
+    # under temporary names, renamed when both are written: a failure leaves neither
+    with AtomicOutputs() as outputs:
+        with open(outputs.temp(a.out), "wb") as fh:
+            np.savez(fh, accel=sig.accel, fs=np.float64(sig.fs), meta=json.dumps(meta))
+        if plot.lower() != "none":
+            fr = float(resonance_hz(rig.blocks[block]))
+            band = (max(0.6 * fr, 1.0), min(1.4 * fr, 0.45 * a.fs))
+            plot_signal(
+                sig.accel,
+                sig.fs,
+                freqs,
+                band,
+                outputs.temp(plot),
+                title=f"{rig.name}: {a.fault} fault, shaft {speed:.2f} Hz",
+                fmt=os.path.splitext(plot)[1].lower().lstrip("."),
+            )
+    say(f"jaxgear: wrote {a.out} ({sig.accel.size} samples)")
+    if plot.lower() != "none":
+        say(f"jaxgear: wrote {plot}")

@@ -1,0 +1,312 @@
+"""The per-sample table: each sample's parameters as a pure function of the spec and its
+index (grid point ``i mod size``, the ``i``-th draw of each ``(seed, name)`` stream), and
+the rig of one sample.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.special
+
+from .._errors import ParameterError
+from .._model.rig import Rig, dof_index, validate_rig
+from .._params import get_path
+from .._physics.faults import DEFAULT_FAULT_WIDTH, KINDS, ROUGHNESS_KNOTS, fault
+from .._sim.simulate import (
+    Plan,
+    draw_slips,
+    make_plan,
+    static_equilibrium,
+)
+from ._spec import DEFAULT_SEED_RANGE, DatasetSpec, _as_spec, _load_path
+
+
+def _stream(seed: int, name: str, n: int) -> np.ndarray:
+    """Uniform draws in [0, 1) of stream ``name``: draw i belongs to sample i."""
+    b = name.encode("utf-8")
+    return np.random.default_rng([seed, len(b), *b]).random(n)
+
+
+def _draw(seed: int, name: str, d: dict, n: int) -> np.ndarray:
+    """``n`` values of distribution ``d``, each a function of its sample's draw only
+    (inverse-CDF transforms of one uniform stream, so sample i never depends on n)."""
+    u = _stream(seed, name, n)
+    dist = d["dist"]
+    if dist == "uniform":
+        return d["low"] + (d["high"] - d["low"]) * u
+    if dist == "loguniform":
+        lo, hi = math.log(d["low"]), math.log(d["high"])
+        return np.exp(lo + (hi - lo) * u)
+    if dist == "normal":
+        m, s = d["mean"], d["std"]
+        a = scipy.special.ndtr((d.get("low", -math.inf) - m) / s)
+        b = scipy.special.ndtr((d.get("high", math.inf) - m) / s)
+        x = m + s * scipy.special.ndtri(a + (b - a) * (u + 2.0**-54))  # u + 2^-54 in (0, 1)
+        return np.clip(x, d.get("low", -math.inf), d.get("high", math.inf))
+    if dist == "integers":
+        return d["low"] + np.floor(u * (d["high"] - d["low"])).astype(np.int64)
+    values = np.asarray(d["values"])
+    if "p" in d:
+        cum = np.cumsum(d["p"])
+        k = np.searchsorted(cum / cum[-1], u, side="right")
+    else:
+        k = np.floor(u * len(values)).astype(np.int64)
+    return values[np.minimum(k, len(values) - 1)]
+
+
+_DTYPES = {"float": np.float64, "int": np.int64, "bool": np.bool_, "kind": np.str_}
+
+
+def _columns(spec: DatasetSpec) -> dict[str, np.ndarray]:
+    """Every swept or per-sample value, one array of n_samples per canonical name."""
+    n = spec.n_samples
+    cols: dict[str, np.ndarray] = {}
+    if spec.grid:
+        sizes = [len(v) for v in spec.grid.values()]
+        point = np.arange(n) % math.prod(sizes)  # sample i takes grid point i mod size
+        cols["grid_index"] = point
+        for (name, values), ix in zip(spec.grid.items(), np.unravel_index(point, sizes)):
+            cols[name] = np.asarray(values, dtype=_DTYPES[spec.axes[name].type])[ix]
+    for name, d in spec.random.items():
+        cols[name] = _draw(spec.seed, name, d, n).astype(_DTYPES[spec.axes[name].type])
+    for name, v in spec.fixed.items():
+        if spec.axes[name].target != "param":
+            cols[name] = np.repeat(np.asarray([v], dtype=_DTYPES[spec.axes[name].type]), n)
+    for name in ("slip_seed", "noise_seed"):
+        if name not in cols:
+            d = {"dist": "integers", "low": 0, "high": DEFAULT_SEED_RANGE}
+            cols[name] = _draw(spec.seed, name, d, n)
+    cols.setdefault("noise_std", np.zeros(n))
+    return cols
+
+
+def _default_width(kind: str, geometry) -> float:
+    """Default slot width [m] of a fault kind, as ``jaxgear simulate`` takes it."""
+    if kind.startswith("extended"):  # one eighth of the race circumference
+        r = geometry.r_inner if kind == "extended_inner" else geometry.r_outer
+        return float(2 * np.pi * float(r) / 8)
+    return DEFAULT_FAULT_WIDTH.get(kind, 0.0)
+
+
+def _fault_columns(cols, block: str, geometry, n: int) -> dict[str, np.ndarray]:
+    """A bearing's fault leaves per sample, with `jaxgear.fault`'s rules: kind ``none``
+    or width 0 is healthy (code 0, width 0); default widths, depths and angles by kind;
+    an outer-race angle left unset is NaN, resolved to the load zone centre in the
+    program."""
+
+    def col(field, default):
+        return cols.get(f"fault.{block}.{field}", default)
+
+    kind = col("kind", np.full(n, "none"))
+    width = col("width", None)
+    if width is None:
+        width = np.array([_default_width(str(k), geometry) for k in kind], dtype=float)
+    code = np.array([KINDS[str(k)] for k in kind], dtype=np.int64)
+    code = np.where(width > 0, code, 0)
+    width = np.where(kind == "none", 0.0, width)
+    outer = (code == 1) | (code == 4)
+    return {
+        "kind": code,
+        "width": width,
+        "depth": col(
+            "depth", np.where(np.char.startswith(kind.astype(str), "extended"), 5e-6, 0.5e-3)
+        ),
+        "angle": col("angle", np.where(outer, np.nan, 0.0)),
+        "ball": col("ball", np.zeros(n, dtype=np.int64)),
+        "edge": col("edge", np.full(n, 0.2)),
+        "equal_depths": col("equal_depths", np.zeros(n, dtype=bool)).astype(float),
+        "seed": col("seed", cols["slip_seed"]),
+    }
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Layout:
+    """What a spec builds: base rig, plan, the swept leaves and the per-sample table."""
+
+    base: Rig  # fixed values applied; fault blocks carry one fault of fixed shape
+    plan: Plan
+    dt: float  # integration step actually used [s]
+    params: tuple[str, ...]  # swept rig paths
+    fault_blocks: tuple[str, ...]  # blocks whose fault the spec sets
+    knots: dict  # block -> roughness knots (static shape)
+    auto_angle: tuple[str, ...]  # fault blocks with an outer-race angle left to the load zone
+    cols: dict  # canonical name -> (n_samples,)
+    faults: dict  # block -> field -> (n_samples,)
+    load_path: str
+
+    def leaves(self, idx: np.ndarray) -> dict[str, np.ndarray]:
+        """Leaf values of samples ``idx``, shaped (len(idx), *leaf shape), leaf dtypes."""
+        out = {}
+        for p in self.params:
+            leaf = get_path(self.base, p)
+            col = self.cols[p][idx].astype(leaf.dtype)
+            out[p] = np.broadcast_to(
+                col.reshape((-1,) + (1,) * leaf.ndim), (len(idx),) + leaf.shape
+            )
+        for b in self.fault_blocks:
+            f = self.faults[b]
+            for field in _LEAF_FIELDS[:-1]:
+                dtype = np.int64 if field in ("kind", "ball") else np.float64
+                out[f"blocks.{b}.fault.{field}"] = f[field][idx].astype(dtype)[:, None]
+            # roughness exactly as jaxgear.fault draws it from the fault's seed
+            k = self.knots[b]
+            out[f"blocks.{b}.fault.roughness"] = (
+                np.stack(
+                    [
+                        np.random.default_rng(int(s)).uniform(0.0, 1.0, (1, k))
+                        for s in f["seed"][idx]
+                    ]
+                )
+                if k
+                else np.zeros((len(idx), 1, 0))
+            )
+        return out
+
+
+_LEAF_FIELDS = ("kind", "width", "depth", "angle", "ball", "edge", "equal_depths", "roughness")
+
+
+def _apply(base: Rig, leaves: dict) -> Rig:
+    """``base`` with the leaves at the given paths replaced (traceable: no conversion)."""
+    paths = list(leaves)
+    if not paths:
+        return base
+    return eqx.tree_at(lambda r: [get_path(r, p) for p in paths], base, [leaves[p] for p in paths])
+
+
+def _build_layout(spec: DatasetSpec) -> _Layout:
+    rig = spec.base
+    plan, dt = make_plan(
+        spec.duration, spec.fs, dt=spec.dt, settle=spec.settle, channels=spec.channels
+    )
+    cols = _columns(spec)
+    n = spec.n_samples
+    params = tuple(a.name for a in spec.axes.values() if a.target == "param" and a.name in cols)
+    blocks = tuple(
+        dict.fromkeys(a.name.split(".")[1] for a in spec.axes.values() if a.target == "fault")
+    )
+    faults = {b: _fault_columns(cols, b, rig.blocks[b].geometry, n) for b in blocks}
+    # the program's shape follows the kinds the spec can give, not those drawn, so that
+    # n_samples (or the draws) never change it
+    kinds = {b: _possible_kinds(spec, b) for b in blocks}
+    knots = {
+        b: ROUGHNESS_KNOTS if kinds[b] & {"extended_outer", "extended_inner"} else 0 for b in blocks
+    }
+    for b in blocks:  # one fault of a fixed shape per faulted bearing
+        healthy = fault("none", roughness_knots=knots[b])
+        rig = eqx.tree_at(lambda r, b=b: r.blocks[b].fault, rig, healthy)
+    # strong-typed leaves: a [set] value must not change the program (weak types do)
+    rig = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)) if eqx.is_array(x) else x, rig)
+    auto = tuple(
+        b
+        for b in blocks
+        if kinds[b] & {"outer", "extended_outer"} and f"fault.{b}.angle" not in spec.axes
+    )
+    lay = _Layout(rig, plan, dt, params, blocks, knots, auto, cols, faults, _load_path(rig))
+    _validate_samples(spec, lay)
+    return lay
+
+
+def _possible_kinds(spec: DatasetSpec, block: str) -> set[str]:
+    """Fault kinds a bearing can take under the spec ([set], [grid], choice values)."""
+    name = f"fault.{block}.kind"
+    if name in spec.fixed:
+        return {spec.fixed[name]}
+    if name in spec.grid:
+        return set(spec.grid[name])
+    if name in spec.random:
+        return set(spec.random[name]["values"])
+    return {"none"}
+
+
+def _describe(lay: _Layout, spec: DatasetSpec, i: int) -> str:
+    """The swept values of sample ``i``, for error messages."""
+    names = [k for k in (*spec.grid, *spec.random) if k in lay.cols]
+    return ", ".join(f"{k}={lay.cols[k][i].item()!r}" for k in names) or "fixed values only"
+
+
+def _validate_samples(spec: DatasetSpec, lay: _Layout) -> None:
+    """Every sample's parameters through the rig's own checks (`validate_rig`), all
+    samples at once; on a failure, sample by sample to name the first bad one."""
+    cols = lay.cols
+    for name in ("slip_seed", "noise_seed"):
+        bad = (cols[name] < 0) | (cols[name] >= 2**63 - 1)
+        if bad.any():
+            raise ParameterError(f"{name} must be in 0..2**63-2, got {cols[name][bad][0]}")
+    for b in lay.fault_blocks:
+        s = lay.faults[b]["seed"]
+        if (s < 0).any():
+            raise ParameterError(f"fault.{b}.seed must be >= 0, got {s[s < 0][0]}")
+    if (cols["noise_std"] < 0).any():
+        raise ParameterError(f"noise_std must be >= 0, got {cols['noise_std'].min()}")
+
+    def rig_of(idx):  # the rig whose leaves hold samples idx (fault axis = samples)
+        leaves = {p: cols[p][idx] for p in lay.params}
+        for b in lay.fault_blocks:
+            f = lay.faults[b]
+            for field in _LEAF_FIELDS[:-1]:
+                leaves[f"blocks.{b}.fault.{field}"] = np.nan_to_num(f[field][idx])
+            leaves[f"blocks.{b}.fault.roughness"] = np.zeros((1, lay.knots[b]))
+        return _apply(lay.base, leaves)
+
+    try:
+        validate_rig(rig_of(np.arange(spec.n_samples)))
+        return
+    except (ParameterError, TypeError, ValueError):
+        pass  # find the first offending sample (a swept geometry also lands here)
+    for i in range(spec.n_samples):
+        try:
+            validate_rig(rig_of(np.array([i])))
+        except ParameterError as e:
+            raise ParameterError(f"sample {i} ({_describe(lay, spec, i)}): {e}") from None
+
+
+def sample_rig(spec: DatasetSpec | str, index: int) -> Rig:
+    """The rig of sample ``index`` (a `Rig` to `jaxgear.simulate` with its slip seed).
+
+    An outer-race angle left to the load zone is computed as in the dataset (equal to
+    rounding; the stored ``fault_angle`` label is the exact value).
+    """
+    spec, _ = _as_spec(spec)
+    lay = spec.layout
+    _check_index(spec, index)
+    with jax.enable_x64(True):
+        leaves = {k: jnp.asarray(v[0]) for k, v in lay.leaves(np.array([index])).items()}
+        rig = _apply(lay.base, leaves)
+        auto = tuple(b for b in lay.auto_angle if np.isnan(leaves[f"blocks.{b}.fault.angle"]).any())
+        return _load_zone_jit(rig, auto) if auto else rig
+
+
+@eqx.filter_jit
+def _load_zone_jit(rig: Rig, blocks: tuple) -> Rig:
+    return _with_load_zone(rig, blocks)
+
+
+def _check_index(spec: DatasetSpec, index) -> None:
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+        raise ParameterError(f"sample index must be an integer, got {index!r}")
+    if not 0 <= index < spec.n_samples:
+        raise ParameterError(f"sample index {index} outside 0..{spec.n_samples - 1}")
+
+
+def _with_load_zone(rig: Rig, blocks) -> Rig:
+    """Outer-race angles left NaN set to the load zone centre: the direction of each
+    bearing's static shaft-to-housing displacement (as `jaxgear.load_zone_angle`)."""
+    angles = [rig.blocks[b].fault.angle for b in blocks]
+    where = lambda r: [r.blocks[b].fault.angle for b in blocks]  # noqa: E731
+    # the equilibrium ignores faults (it zeroes their widths), but NaN must not enter it
+    safe = eqx.tree_at(where, rig, [jnp.where(jnp.isnan(a), 0.0, a) for a in angles])
+    q, _ = static_equilibrium(safe, draw_slips(safe, jax.random.key(0)))
+    index = dof_index(rig)
+    new = []
+    for b, a in zip(blocks, angles):
+        dx = q[index[f"{b}.shaft_x"]] - q[index[f"{b}.ped_x"]]
+        dy = q[index[f"{b}.shaft_y"]] - q[index[f"{b}.ped_y"]]
+        new.append(jnp.where(jnp.isnan(a), jnp.arctan2(dy, dx), a))
+    return eqx.tree_at(where, rig, new)

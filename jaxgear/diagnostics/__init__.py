@@ -1,0 +1,29 @@
+"""Signal processing and bearing diagnostics: recordings, PSD, spectral kurtosis and the
+fast kurtogram, the squared envelope spectrum, the fault verdict, and figures.
+
+Runs on measured and simulated signals alike (NumPy/SciPy; no simulation needed).
+"""
+
+from ._kurtogram import Kurtogram as Kurtogram
+from ._kurtogram import envelope_kurtosis as envelope_kurtosis
+from ._kurtogram import kurtogram as kurtogram
+from ._kurtogram import spectral_kurtosis as spectral_kurtosis
+from ._kurtogram import spectrogram as spectrogram
+from ._loaders import STANDARD_GRAVITY as STANDARD_GRAVITY
+from ._loaders import UNITS_TO_SI as UNITS_TO_SI
+from ._loaders import Recording as Recording
+from ._loaders import load as load
+from ._plot import plot_diagnosis as plot_diagnosis
+from ._plot import plot_psd_comparison as plot_psd_comparison
+from ._plot import plot_signal as plot_signal
+from ._spectra import bandpass as bandpass
+from ._spectra import line_db as line_db
+from ._spectra import squared_envelope_spectrum as squared_envelope_spectrum
+from ._spectra import welch_psd as welch_psd
+from ._verdict import FAMILIES as FAMILIES
+from ._verdict import Diagnosis as Diagnosis
+from ._verdict import check_record as check_record
+from ._verdict import diagnose as diagnose
+from ._verdict import estimate_shaft_speed as estimate_shaft_speed
+from ._verdict import prewhiten as prewhiten
+from ._verdict import score_lines as score_lines

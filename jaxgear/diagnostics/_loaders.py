@@ -1,0 +1,329 @@
+"""Loaders for measured and simulated recordings: CWRU and MFPT ``.mat``, our ``.npz``,
+and plain ``.npy``, ``.csv``, ``.wav`` with a given sample rate. No pickle.
+
+Every loader returns a `Recording`; a wrong file, a missing variable or an unknown
+format raises `ParameterError` naming what was expected.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import pathlib
+import re
+import tempfile
+import uuid
+
+import numpy as np
+
+from .._errors import ParameterError
+
+CWRU_RATES = {"97": 48000.0}  # the normal baseline is a 48 kHz record (data README)
+CWRU_DEFAULT_FS = 12000.0  # most CWRU records (the drive-end and fan-end 12 kHz sets)
+RATE_TOL = 0.005  # relative: a given rate this far from the file's contradicts it
+
+
+#: Standard gravity [m/s^2]: one g, the unit of the CWRU and MFPT records.
+STANDARD_GRAVITY = 9.80665
+#: Acceleration units a `Recording` may carry, with their factor to m/s^2.
+UNITS_TO_SI = {"m/s^2": 1.0, "g": STANDARD_GRAVITY}
+
+
+@dataclasses.dataclass(frozen=True)
+class Recording:
+    """A 1-D vibration record.
+
+    Attributes:
+        signal: samples in ``unit``, as recorded.
+        fs: sample rate [Hz].
+        shaft_hz: nominal shaft speed from the file [Hz], or None.
+        meta: what the file says about itself (channel, record, load...);
+            ``meta["unit_assumed"]`` is True where the file states no unit (.npy, .csv,
+            .wav: m/s^2 unless ``load(..., unit=)`` says otherwise).
+        unit: the unit of ``signal``: ``"g"`` (CWRU, MFPT) or ``"m/s^2"`` (jaxgear
+            .npz); `accel` converts to SI.
+    """
+
+    signal: np.ndarray
+    fs: float
+    shaft_hz: float | None
+    meta: dict
+    unit: str = "m/s^2"
+
+    def __post_init__(self):
+        if self.unit not in UNITS_TO_SI:
+            raise ParameterError(
+                f"unknown recording unit {self.unit!r}; expected one of {', '.join(UNITS_TO_SI)}"
+            )
+
+    @property
+    def accel(self) -> np.ndarray:
+        """The signal in m/s^2 (SI), whatever the file's unit."""
+        return self.signal * UNITS_TO_SI[self.unit]
+
+
+def _finite(x: np.ndarray, what: str) -> np.ndarray:
+    x = np.asarray(x, dtype=float).ravel()
+    if x.size < 16:
+        raise ParameterError(f"{what}: expected a signal of at least 16 samples, got {x.size}")
+    if not np.all(np.isfinite(x)):
+        raise ParameterError(f"{what}: signal has non-finite values")
+    return x
+
+
+def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
+    import scipy.io
+
+    try:
+        m = scipy.io.loadmat(path)
+    except Exception as e:  # scipy raises several types for non-MAT input
+        raise ParameterError(f"{path.name}: not a readable MATLAB .mat file ({e})") from None
+    if "bearing" in m:  # MFPT: struct bearing with gs, sr, rate, load
+        b = m["bearing"][0, 0]
+        names = b.dtype.names or ()
+        for need in ("gs", "sr"):
+            if need not in names:
+                raise ParameterError(f"{path.name}: MFPT struct 'bearing' has no field {need!r}")
+        rate = float(np.ravel(b["rate"])[0]) if "rate" in names else None
+        load = str(np.ravel(b["load"])[0]) if "load" in names else None
+        return Recording(
+            unit="g",
+            signal=_finite(b["gs"], path.name),
+            fs=float(fs or np.ravel(b["sr"])[0]),
+            shaft_hz=rate,
+            meta={
+                "format": "mfpt",
+                "file": path.name,
+                "load": load,
+                "stated_fs": float(np.ravel(b["sr"])[0]),
+                "fs_source": "field bearing.sr",
+            },
+        )
+    keys = [k for k in m if not k.startswith("__")]
+    channel = (channel or "DE").upper()
+    hit = [k for k in keys if re.fullmatch(rf"X(\d+)_{channel}_time", k)]
+    if not hit:
+        chans = sorted({k.split("_")[1] for k in keys if k.endswith("_time")})
+        raise ParameterError(
+            f"{path.name}: no CWRU channel {channel!r} (expected a variable X<record>_"
+            f"{channel}_time; this file has channels {', '.join(chans) or 'none'})"
+        )
+    record = re.fullmatch(r"X(\d+)_.*", hit[0]).group(1).lstrip("0")
+    rpm_key = next((k for k in keys if k.endswith("RPM")), None)
+    rpm = float(np.ravel(m[rpm_key])[0]) if rpm_key else None
+    notes = []
+    named = re.search(r"_(\d+)\.mat$", path.name)  # the archive's names end in _<record>
+    if named and named.group(1).lstrip("0") != record:
+        notes.append(
+            f"read variable {hit[0]}: its record number {record} is not the file name's "
+            f"{named.group(1)} (as in the CWRU archive); the signal is {hit[0]}"
+        )
+        record = named.group(1).lstrip("0")
+    if rpm is None:
+        notes.append("the file has no RPM variable: no shaft speed stated")
+    # the CWRU archive's 12k_/48k_ names state the rate; record 97 is known to be 48 kHz
+    tag = re.match(r"(12|48)k_", path.name)
+    meta = {"format": "cwru", "file": path.name, "record": record, "channel": channel}
+    meta["variable"] = hit[0]
+    if notes:
+        meta["notes"] = notes
+    if tag:
+        meta.update(stated_fs=float(tag.group(1)) * 1000.0, fs_source="name")
+    elif record in CWRU_RATES:
+        meta.update(expected_fs=CWRU_RATES[record], fs_source=f"CWRU record {record} (data README)")
+    rate = fs or meta.get("stated_fs") or meta.get("expected_fs")
+    if rate is None:
+        rate, meta["fs_assumed"] = CWRU_DEFAULT_FS, True
+    shaft = rpm / 60.0 if rpm else None
+    return Recording(_finite(m[hit[0]], path.name), rate, shaft, meta, unit="g")
+
+
+def load(
+    path, *, channel: str | None = None, fs: float | None = None, unit: str | None = None
+) -> Recording:
+    """Load a recording by its extension (.mat, .npz, .npy, .csv, .wav).
+
+    Args:
+        channel: CWRU channel DE, FE or BA (default DE); for ``.npz``, an array name
+            (default ``accel``).
+        fs: sample rate [Hz]; required for .npy and .csv, overrides a CWRU default.
+        unit: the signal's unit (``"g"`` or ``"m/s^2"``) for files that state none
+            (.npy, .csv, .wav; default m/s^2, noted in ``meta["unit_assumed"]``); a
+            unit that contradicts the file's (CWRU/MFPT: g; jaxgear .npz: m/s^2) is an
+            error.
+    """
+    p = pathlib.Path(path)
+    if not p.is_file():
+        raise ParameterError(f"no such file: {p}")
+    if fs is not None:
+        fs = check_number(fs, "fs")
+    if unit is not None and unit not in UNITS_TO_SI:
+        raise ParameterError(f"unit must be one of {', '.join(UNITS_TO_SI)}, got {unit!r}")
+    rec = _load(p, channel, fs)
+    if rec.meta.get("unit_assumed") and unit is not None:
+        meta = {**rec.meta, "unit_assumed": False}
+        rec = dataclasses.replace(rec, unit=unit, meta=meta)
+    elif unit is not None and unit != rec.unit:
+        raise ParameterError(f"{p.name} is in {rec.unit}, not {unit}: drop the unit")
+    stated = rec.meta.get("stated_fs")
+    if fs is not None and stated and abs(fs / stated - 1.0) > RATE_TOL:
+        raise ParameterError(
+            f"--fs {fs:g} contradicts {p.name}: its {rec.meta['fs_source']} says "
+            f"{stated:g} Hz: drop --fs (the file's rate is used)"
+        )
+    return rec
+
+
+def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
+    ext = p.suffix.lower()
+    if ext == ".mat":
+        return _mat(p, channel, fs)
+    if ext == ".npz":
+        try:
+            z = np.load(p, allow_pickle=False)
+        except Exception as e:
+            raise ParameterError(f"{p.name}: not a readable .npz file ({e})") from None
+        name = channel or "accel"
+        if name not in z:
+            raise ParameterError(f"{p.name}: no array {name!r} (arrays: {', '.join(z.files)})")
+        stated = float(np.ravel(z["fs"])[0]) if "fs" in z else None
+        rate = fs or stated
+        if rate is None:
+            raise ParameterError(f"{p.name}: no 'fs' array; give the sample rate with --fs")
+        try:
+            meta = json.loads(str(z["meta"])) if "meta" in z else {}
+        except (ValueError, TypeError):
+            raise ParameterError(f"{p.name}: its 'meta' array is not JSON") from None
+        meta = meta if isinstance(meta, dict) else {}
+        shaft = meta.get("fault_frequencies_hz", {}).get("shaft")
+        meta = {"format": "npz", **meta, "stated_fs": stated, "fs_source": "array 'fs'"}
+        return Recording(_finite(z[name], p.name), rate, shaft, meta)
+    if ext in (".npy", ".csv"):
+        if fs is None:
+            raise ParameterError(f"{p.name}: {ext} files carry no sample rate; give --fs")
+        try:
+            x = np.load(p, allow_pickle=False) if ext == ".npy" else np.loadtxt(p, delimiter=",")
+        except Exception as e:
+            raise ParameterError(f"{p.name}: cannot read as {ext} ({e})") from None
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 2:
+            x = x[:, 0] if x.shape[0] >= x.shape[1] else x[0]  # the first channel
+        meta = {"format": ext[1:], "file": p.name, "unit_assumed": True}
+        return Recording(_finite(x, p.name), fs, None, meta)
+    if ext == ".wav":
+        import scipy.io.wavfile
+
+        try:
+            rate, x = scipy.io.wavfile.read(p)
+        except Exception as e:
+            raise ParameterError(f"{p.name}: not a readable .wav file ({e})") from None
+        x = np.asarray(x, dtype=float)
+        x = x[:, 0] if x.ndim == 2 else x
+        meta = {"format": "wav", "file": p.name, "stated_fs": float(rate), "fs_source": "header"}
+        meta["unit_assumed"] = True
+        return Recording(_finite(x, p.name), float(fs or rate), None, meta)
+    raise ParameterError(
+        f"{p.name}: unknown format {ext or '(none)'}; expected .mat, .npz, .npy, .csv or .wav"
+    )
+
+
+# ------------------------------------------------------- command-line inputs and outputs
+
+
+def check_number(
+    value, name: str, *, low: float = 0.0, strict: bool = True, integer: bool = False, high=None
+):
+    """``value`` as a float (or int): finite, above ``low`` (or equal, if not ``strict``)
+    and at most ``high``; otherwise `ParameterError` naming ``name``."""
+    if value is None:
+        return None
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    ok = ok and math.isfinite(float(value))
+    if integer:
+        ok = ok and float(value) == int(value)
+    if not ok:
+        kind = "an integer" if integer else "a finite number"
+        raise ParameterError(f"{name} must be {kind}, got {value!r}")
+    if (strict and not value > low) or (not strict and not value >= low):
+        raise ParameterError(f"{name} must be {'>' if strict else '>='} {low:g}, got {value!r}")
+    if high is not None and value > high:
+        raise ParameterError(f"{name} must be <= {high:g}, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def check_output(path, what: str, *, suffixes: tuple[str, ...] = (), figure: bool = False) -> str:
+    """Check, before any work, that ``path`` can be written: not a directory, its parent
+    directory exists and takes a new file, and its extension is one of ``suffixes`` (or,
+    with ``figure``, a format matplotlib writes). Returns the path as a string."""
+    p = os.fspath(path)
+    if not p:
+        raise ParameterError(f"{what}: empty path")
+    if suffixes and not p.lower().endswith(suffixes):
+        raise ParameterError(f"{what} must end in {' or '.join(suffixes)}, got {p!r}")
+    if figure:
+        from ._plot import figure_formats
+
+        ext = os.path.splitext(p)[1].lower().lstrip(".")
+        formats = figure_formats()
+        if ext not in formats:
+            raise ParameterError(
+                f"{what} {p}: unsupported figure format {ext or '(none)'!r}; "
+                f"use one of {', '.join(sorted(formats))}"
+            )
+    if os.path.isdir(p):
+        raise ParameterError(f"{what} {p} is a directory")
+    parent = os.path.dirname(os.path.abspath(p))
+    if not os.path.isdir(parent):
+        raise ParameterError(f"{what} {p}: directory {parent} does not exist")
+    try:  # the only reliable test (root ignores permissions; read-only mounts do not)
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=".jaxgear-probe-")
+        os.close(fd)
+        os.remove(probe)
+    except OSError as e:
+        raise ParameterError(f"{what} {p}: cannot write in {parent} ({e.strerror})") from None
+    return p
+
+
+class AtomicOutputs:
+    """Outputs written under temporary names beside their final ones, and renamed into
+    place only when the whole command succeeded: a failed command leaves no partial
+    file (nor a changed old one).
+
+    >>> with AtomicOutputs() as out:
+    ...     tmp = out.temp("result.json")   # write to tmp; renamed on a clean exit
+    """
+
+    def __init__(self):
+        self._pending: list[tuple[str, str]] = []
+
+    def temp(self, final) -> str:
+        final = os.fspath(final)
+        head, tail = os.path.split(os.path.abspath(final))
+        tmp = os.path.join(head, f".{tail}.{os.getpid()}.{uuid.uuid4().hex[:8]}.partial")
+        self._pending.append((tmp, final))
+        return tmp
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if kind is None:
+            try:
+                for tmp, final in self._pending:
+                    with open(tmp, "rb") as fh:  # on disk before the rename
+                        os.fsync(fh.fileno())
+                    os.replace(tmp, final)
+            except OSError as e:
+                self._cleanup()
+                raise ParameterError(f"cannot write {final}: {e.strerror}") from None
+        else:
+            self._cleanup()
+        return False
+
+    def _cleanup(self):
+        for tmp, _ in self._pending:
+            with contextlib.suppress(OSError):
+                os.remove(tmp)
