@@ -21,22 +21,10 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgear import UNITS, ParameterError, Rig, fittable_paths, get_path
+from jaxgear import UNITS, ParameterError, Rig, fittable_paths, get_path, path_getter
 
 #: Default search box: a factor of 100 either side of the starting value.
 DEFAULT_RANGE = 100.0
-
-
-def _where(path: str):
-    parts = path.split(".")
-
-    def where(tree):
-        node = tree
-        for p in parts:
-            node = node[p] if isinstance(node, dict) else getattr(node, p)
-        return node
-
-    return where
 
 
 def split_record(path: str) -> tuple[str, int | None]:
@@ -119,7 +107,7 @@ class ParamSpace:
         for i, p in enumerate(self.paths):
             if self.records is not None and record is not None and record not in self.records[i]:
                 continue
-            where = _where(split_record(p)[0])
+            where = path_getter(split_record(p)[0])
             old = where(rig)
             rig = eqx.tree_at(where, rig, jnp.broadcast_to(vals[i], jnp.shape(old)))
         return rig

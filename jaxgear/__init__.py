@@ -23,6 +23,8 @@ from ._params import FITTABLE as FITTABLE
 from ._params import UNITS as UNITS
 from ._params import fittable_paths as fittable_paths
 from ._params import get_path as get_path
+from ._params import load_config as load_config
+from ._params import path_getter as path_getter
 from ._params import set_path as set_path
 from ._params import to_toml as to_toml
 from ._params import with_fault as with_fault

@@ -19,7 +19,7 @@ import numpy as np
 
 from ._errors import ParameterError
 from ._model.rig import Rig
-from ._physics.faults import LocalizedFault
+from ._physics.faults import KIND_TABLE, LocalizedFault
 from ._physics.geometry import PROVENANCE as GEOMETRY_PROVENANCE
 from ._physics.mesh import GearMesh
 from .rigs._registry import DEFAULT_RIG, RIGS
@@ -53,7 +53,7 @@ UNITS = {
     "load_y": "N",
     "load": "N or N m",
     "speed_ratio": "-",
-    "kind": "0 none, 1 outer, 2 inner, 3 ball, 4 extended outer, 5 extended inner",
+    "kind": ", ".join(f"{k.code} {k.name.replace('_', ' ')}" for k in KIND_TABLE.values()),
     "width": "m (slot width 2x)",
     "depth": "m (physical slot depth)",
     "angle": "rad",
@@ -120,8 +120,10 @@ def _children(node):
     return None
 
 
-def flatten(tree) -> list[tuple[str, object]]:
-    """All settable (path, value) pairs of a parameter tree, in tree order."""
+def flatten(tree, *, settable: bool = True) -> list[tuple[str, object]]:
+    """All (path, value) pairs of a parameter tree (or of nested plain dicts, as read
+    from TOML), in tree order. ``settable``: leave out topology and derived data
+    (`_SKIP`), as every user-facing listing does."""
     out = []
 
     def walk(node, prefix):
@@ -130,11 +132,29 @@ def flatten(tree) -> list[tuple[str, object]]:
             out.append((prefix, node))
             return
         for k, v in kids:
-            if k not in _SKIP:
+            if not (settable and k in _SKIP):
                 walk(v, f"{prefix}.{k}" if prefix else k)
 
     walk(tree, "")
     return out
+
+
+def _child(node, key: str):
+    """One step along a dotted path: a dict entry or a field."""
+    return node[key] if isinstance(node, dict) else getattr(node, key)
+
+
+def path_getter(path: str):
+    """The function ``tree -> value at path``: the ``where`` of ``eqx.tree_at`` for a
+    dotted path (``eqx.tree_at(path_getter(p), rig, new)``, tracers kept)."""
+    parts = path.split(".")
+
+    def where(tree):
+        for part in parts:
+            tree = _child(tree, part)
+        return tree
+
+    return where
 
 
 def _unknown(path: str, tree) -> ParameterError:
@@ -191,7 +211,7 @@ def set_path(tree, path: str, value):
 
     def rec(node, parts):
         key, rest = parts[0], parts[1:]
-        child = node[key] if isinstance(node, dict) else getattr(node, key)
+        child = _child(node, key)
         new = rec(child, rest) if rest else _coerce(path, child, value)
         if isinstance(node, dict):
             return {**node, key: new}
@@ -282,15 +302,7 @@ def load_config(text: str, base: Rig | None = None) -> Rig:
     same = base is not None and name in (None, base.name)
     rig = base if same else builtin_rig(name or DEFAULT_RIG)
 
-    def walk(node, prefix):
-        for k, v in node.items():
-            p = f"{prefix}.{k}" if prefix else k
-            if isinstance(v, dict):
-                yield from walk(v, p)
-            else:
-                yield p, v
-
-    for path, value in walk(data, ""):
+    for path, value in flatten(data, settable=False):  # set_path rejects what is not settable
         rig = set_path(rig, path, value)
     return rig
 

@@ -104,6 +104,13 @@ class PedestalBlock(eqx.Module):
             Dof(f"{name}.res_y", "m", f"sprung mass (bearing resonance) on {name}, y", True),
         ]
 
+    @staticmethod
+    def contact_dofs(name: str) -> tuple[tuple[str, str], tuple[str, str]]:
+        """The (shaft, pedestal) DOF names of block ``name`` in x and in y: the two
+        sides of its ball contacts, whose difference is the inner race's displacement
+        in the outer race (the naming rule of `dofs`, in one place)."""
+        return (f"{name}.shaft_x", f"{name}.ped_x"), (f"{name}.shaft_y", f"{name}.ped_y")
+
     def masses(self) -> list:
         return [self.shaft_mass, self.shaft_mass, self.ped_mass, self.ped_mass, self.res_mass]
 

@@ -87,6 +87,11 @@ KIND_TABLE: dict[str, FaultKind] = {k.name: k for k in (
 # fmt: on
 #: Fault kind name -> code (`LocalizedFault.kind`).
 KINDS = {k.name: k.code for k in KIND_TABLE.values()}
+#: Fault kind code -> its `FaultKind` row.
+KIND_BY_CODE = {k.code: k for k in KIND_TABLE.values()}
+#: Default taper of a fault's edges: the fraction of the half-width over which the
+#: depth falls to zero [-] ([A] numerical smoothness, `fault(edge=)`).
+DEFAULT_EDGE = 0.2
 
 #: Default slot width 2x [m] by localized fault kind, from `KIND_TABLE`: race
 #: faults take CWRU's 0.007 in EDM size; the rolling-element fault takes the seed's
@@ -148,7 +153,7 @@ def fault(
     depth: float | None = None,
     angle: float | None = None,
     ball: int = 0,
-    edge: float = 0.2,
+    edge: float = DEFAULT_EDGE,
     equal_depths: bool = False,
     seed: int = 0,
     roughness_knots: int | None = None,

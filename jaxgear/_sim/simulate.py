@@ -380,8 +380,7 @@ def simulate(
 def load_zone_angle(rig: Rig, block: str) -> float:
     """Direction [rad] of a bearing's static shaft-to-housing displacement: the centre
     of its load zone, where an outer-race fault is met by the most heavily loaded balls."""
+    from .load_zone import load_zone_direction
+
     q, _ = static_equilibrium(rig)
-    index = dof_index(rig)
-    dx = q[index[f"{block}.shaft_x"]] - q[index[f"{block}.ped_x"]]
-    dy = q[index[f"{block}.shaft_y"]] - q[index[f"{block}.ped_y"]]
-    return float(jnp.arctan2(dy, dx))
+    return float(load_zone_direction(rig, q, block))

@@ -15,9 +15,15 @@ import numpy as np
 import scipy.special
 
 from .._errors import ParameterError
-from .._model.rig import Rig, dof_index, validate_rig
+from .._model.rig import Rig, validate_rig
 from .._params import get_path
-from .._physics.faults import DEFAULT_FAULT_WIDTH, KINDS, ROUGHNESS_KNOTS, fault
+from .._physics.faults import (
+    DEFAULT_EDGE,
+    KIND_TABLE,
+    ROUGHNESS_KNOTS,
+    fault,
+)
+from .._sim.load_zone import load_zone_direction
 from .._sim.simulate import (
     Plan,
     draw_slips,
@@ -86,14 +92,6 @@ def _columns(spec: DatasetSpec) -> dict[str, np.ndarray]:
     return cols
 
 
-def _default_width(kind: str, geometry) -> float:
-    """Default slot width [m] of a fault kind, as ``jaxgear simulate`` takes it."""
-    if kind.startswith("extended"):  # one eighth of the race circumference
-        r = geometry.r_inner if kind == "extended_inner" else geometry.r_outer
-        return float(2 * np.pi * float(r) / 8)
-    return DEFAULT_FAULT_WIDTH.get(kind, 0.0)
-
-
 def _fault_columns(cols, block: str, geometry, n: int) -> dict[str, np.ndarray]:
     """A bearing's fault leaves per sample, with `jaxgear.fault`'s rules: kind ``none``
     or width 0 is healthy (code 0, width 0); default widths, depths and angles by kind;
@@ -104,22 +102,21 @@ def _fault_columns(cols, block: str, geometry, n: int) -> dict[str, np.ndarray]:
         return cols.get(f"fault.{block}.{field}", default)
 
     kind = col("kind", np.full(n, "none"))
+    rows = [KIND_TABLE[str(k)] for k in kind]  # the fault-kind table: defaults by kind
     width = col("width", None)
     if width is None:
-        width = np.array([_default_width(str(k), geometry) for k in kind], dtype=float)
-    code = np.array([KINDS[str(k)] for k in kind], dtype=np.int64)
+        width = np.array([r.default_width(geometry) for r in rows], dtype=float)
+    code = np.array([r.code for r in rows], dtype=np.int64)
     code = np.where(width > 0, code, 0)
     width = np.where(kind == "none", 0.0, width)
-    outer = (code == 1) | (code == 4)
+    outer = np.array([r.race == "outer" for r in rows]) & (code > 0)
     return {
         "kind": code,
         "width": width,
-        "depth": col(
-            "depth", np.where(np.char.startswith(kind.astype(str), "extended"), 5e-6, 0.5e-3)
-        ),
+        "depth": col("depth", np.array([r.depth for r in rows], dtype=float)),
         "angle": col("angle", np.where(outer, np.nan, 0.0)),
         "ball": col("ball", np.zeros(n, dtype=np.int64)),
-        "edge": col("edge", np.full(n, 0.2)),
+        "edge": col("edge", np.full(n, DEFAULT_EDGE)),
         "equal_depths": col("equal_depths", np.zeros(n, dtype=bool)).astype(float),
         "seed": col("seed", cols["slip_seed"]),
     }
@@ -303,10 +300,7 @@ def _with_load_zone(rig: Rig, blocks) -> Rig:
     # the equilibrium ignores faults (it zeroes their widths), but NaN must not enter it
     safe = eqx.tree_at(where, rig, [jnp.where(jnp.isnan(a), 0.0, a) for a in angles])
     q, _ = static_equilibrium(safe, draw_slips(safe, jax.random.key(0)))
-    index = dof_index(rig)
-    new = []
-    for b, a in zip(blocks, angles):
-        dx = q[index[f"{b}.shaft_x"]] - q[index[f"{b}.ped_x"]]
-        dy = q[index[f"{b}.shaft_y"]] - q[index[f"{b}.ped_y"]]
-        new.append(jnp.where(jnp.isnan(a), jnp.arctan2(dy, dx), a))
+    new = [
+        jnp.where(jnp.isnan(a), load_zone_direction(rig, q, b), a) for b, a in zip(blocks, angles)
+    ]
     return eqx.tree_at(where, rig, new)

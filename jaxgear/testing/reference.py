@@ -45,7 +45,7 @@ import scipy.optimize
 from .._model.rig import Rig, dof_table
 
 # the reference depends on jaxgear only to read a Rig's structure and values
-from .._physics.faults import KINDS
+from .._physics.faults import KIND_BY_CODE, KINDS
 from .._physics.slip import KNOTS_PER_REV
 
 _CONTACT_PARTS = ("shaft_x", "shaft_y", "ped_x", "ped_y")
@@ -238,12 +238,14 @@ class ReferenceModel:
             on = b.block == fl.block
             ph = phi[on]
             shaft = br.shaft_rate[fl.block] * t
-            if fl.kind in (1, 2):
+            kind = KIND_BY_CODE[fl.kind]  # the fault-kind table: its race and form
+            if kind.race in ("outer", "inner") and not kind.extended:
                 # outer race fixed in space, inner race turning with the shaft
-                centre = fl.angle + (shaft if fl.kind == 2 else 0.0)
-                depth, w = (fl.depth_out, fl.w_out) if fl.kind == 1 else (fl.depth_in, fl.w_in)
+                inner = kind.race == "inner"
+                centre = fl.angle + (shaft if inner else 0.0)
+                depth, w = (fl.depth_in, fl.w_in) if inner else (fl.depth_out, fl.w_out)
                 loss[on] += depth * _profile(_wrap(ph - centre), w, fl.edge)
-            elif fl.kind == 3:
+            elif kind.race == "ball":
                 # eq 7: the spall meets the outer race for 0 < phi_s < dphi_do and the
                 # inner race for pi < phi_s < pi + dphi_di
                 phi_s = br.spin_rate[fl.block] * t + fl.angle
@@ -252,7 +254,7 @@ class ReferenceModel:
                     _wrap(phi_s - math.pi - fl.w_in_ball), fl.w_in_ball, fl.edge
                 )
                 loss[on] += np.where(b.local[on] == fl.ball, spall, 0.0)
-            elif fl.kind in (4, 5) and fl.roughness.shape[0] >= 4:
+            elif kind.extended and fl.roughness.shape[0] >= 4:
                 loss[on] += _extended(fl, ph, shaft, br.r_inner[fl.block], br.r_outer[fl.block])
         return loss
 
@@ -292,7 +294,7 @@ def _profile_scalar(u: float, half_width: float, edge: float) -> float:
 
 def _extended(fl: _Fault, phi, shaft, r_inner, r_outer):
     """Loss over a rough arc (Part II): seeded knots joined by a Catmull-Rom spline."""
-    inner = fl.kind == 5
+    inner = KIND_BY_CODE[fl.kind].race == "inner"
     half = 0.5 * fl.width / (r_inner if inner else r_outer)
     u = _wrap(phi - fl.angle - (shaft if inner else 0.0))
     rough = fl.roughness
