@@ -14,6 +14,7 @@ from jaxtyping import Float
 
 from .._errors import ParameterError, SimulationError
 from .._model.rig import Rig
+from .._sim.noise import sensor_noise
 from .._sim.simulate import (
     Plan,
     trajectory,
@@ -123,9 +124,8 @@ class _Program:
             for j, i in enumerate(range(start, stop)):
                 std = lay.cols["noise_std"][i]
                 if std > 0:  # white noise as jaxgear.simulate adds it, from the noise seed
-                    key = jax.random.key(int(lay.cols["noise_seed"][i]))
-                    noise = np.asarray(jax.random.normal(key, acc.shape[:0:-1]))
-                    acc[j] = (acc[j].T + std * noise).T
+                    noise = sensor_noise(int(lay.cols["noise_seed"][i]), *acc.shape[:0:-1], std)
+                    acc[j] = (acc[j].T + noise).T
         if not ok.all():
             bad = [int(start + j) for j in np.flatnonzero(~ok)]
             if spec.on_failure == "error":
