@@ -254,3 +254,22 @@ def test_the_oracle_is_public_as_a_test_oracle():
         assert callable(getattr(t, name)), name
     assert "oracle" in t.__doc__
     assert not hasattr(jaxgear, "reference_solve")  # the library's namespace stays the model's
+
+
+def test_the_core_does_not_import_the_dataset_extras():
+    """`import jaxgear` and a CLI parser build leave zarr, xarray and dask unimported
+    (they are the ``jaxgear[dataset]`` extra); a missing one is a one-line error."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, jaxgear, jaxgear.cli._main as m; m._parser(); "
+        "print(sorted(k for k in ('zarr', 'xarray', 'distributed', 'dask') if k in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+    from jaxgear import JaxgearError
+    from jaxgear.dataset._deps import require
+
+    with pytest.raises(JaxgearError, match=r"pip install 'jaxgear\[dataset\]'"):
+        require("zarr_not_installed_here")

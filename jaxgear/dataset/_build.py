@@ -17,6 +17,7 @@ import jax
 import numpy as np
 
 from .._errors import ParameterError
+from ._deps import require
 from ._program import _program
 from ._spec import DatasetSpec, _as_spec, _version
 from ._store import (
@@ -99,7 +100,7 @@ def build_dataset(
             a spec that differs from the store's.
         SimulationError: a sample failed and the spec says ``on_failure = error``.
     """
-    import zarr
+    zarr = require("zarr")
     from tqdm import tqdm
 
     t0 = time.perf_counter()
@@ -183,7 +184,8 @@ def _dask_client(workers: int | None, scheduler: str | None):
     if not workers and not scheduler:
         yield None
         return
-    from distributed import Client, LocalCluster
+    distributed = require("distributed")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
     cluster = None
     try:
@@ -212,7 +214,7 @@ def _dask_client(workers: int | None, scheduler: str | None):
 
 def _run_dask(client, path: str, pending: list[int], bar) -> None:
     """One task per chunk; each worker writes its own chunk of the store."""
-    from distributed import as_completed
+    as_completed = require("distributed").as_completed
 
     run = uuid.uuid4().hex[:8]
     futures = [

@@ -19,6 +19,7 @@ from .._sim.simulate import (
     Plan,
     trajectory,
 )
+from ._deps import require
 from ._spec import DatasetSpec, _as_spec
 from ._table import _apply, _check_index, _describe, _with_load_zone
 
@@ -181,7 +182,7 @@ def generate_sample(
         ParameterError: bad index, or the chunk was made on more devices than this
             process has.
     """
-    import zarr
+    zarr = require("zarr")
 
     spec, store = _as_spec(spec)
     _check_index(spec, index)

@@ -10,6 +10,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from .._errors import ParameterError
+from ._deps import require
 from ._spec import KIND_NAMES
 from ._store import _store_attrs
 
@@ -27,7 +28,7 @@ def open_dataset(path: str | os.PathLike, *, require_complete: bool = True):
     Raises:
         ParameterError: not a dataset store, or (``require_complete``) chunks missing.
     """
-    import xarray as xr
+    xr = require("xarray")
 
     p = os.fspath(path)
     _store_attrs(p)  # a dataset store, or a clear error
@@ -75,7 +76,7 @@ class SampleDataset:
                 raise ParameterError(f"no label {name!r} in {self.path}")
 
     def _open(self):
-        import zarr
+        zarr = require("zarr")
 
         self._group = zarr.open_group(self.path, mode="r")
         self._bearings = [str(b) for b in self._group["bearing"][...]]

@@ -18,12 +18,13 @@ from .._errors import ParameterError
 from .._model.rig import sensor_block
 from .._params import UNITS, get_path
 from .._physics.faults import KINDS
+from ._deps import require
 from ._program import _Program, _program
 from ._spec import _LABEL_CHUNK, FORMAT, KIND_NAMES, DatasetSpec, _parse_cached, _version
 
 
 def _store_attrs(path: str) -> dict:
-    import zarr
+    zarr = require("zarr")
 
     try:
         g = zarr.open_group(path, mode="r")
@@ -38,7 +39,7 @@ def _store_attrs(path: str) -> dict:
 def _create_store(path: str, spec: DatasetSpec, chunk: int) -> None:
     """Write the store's metadata, coordinates and labels under a temporary name, then
     rename it into place: a store either exists whole or not at all."""
-    import zarr
+    zarr = require("zarr")
 
     lay, n = spec.layout, spec.n_samples
     tmp = f"{path}.creating"
@@ -365,7 +366,7 @@ def verify_dataset(path: str | os.PathLike) -> VerifyReport:
     Raises:
         ParameterError: not a dataset store.
     """
-    import zarr
+    zarr = require("zarr")
 
     p = os.path.abspath(os.fspath(path))
     attrs = _store_attrs(p)
@@ -380,7 +381,7 @@ def _chunk_task(path: str, c: int) -> int:
 
     Runs in a worker process, which enables x64 itself; the spec and chunk size come
     from the store, and the compiled program is cached per worker."""
-    import zarr
+    zarr = require("zarr")
 
     with jax.enable_x64(True):
         attrs = _store_attrs(path)
