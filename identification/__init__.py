@@ -18,7 +18,6 @@ from jaxgear import fittable_paths as fittable_paths
 
 from ._excite import calibrate_excitation as calibrate_excitation
 from ._excite import with_excitation as with_excitation
-from ._fit import FitResult as FitResult
 from ._fit import fit as fit
 from ._losses import SpectralTarget as SpectralTarget
 from ._losses import log_psd_distance as log_psd_distance
@@ -26,5 +25,6 @@ from ._losses import loss as loss
 from ._losses import make_target as make_target
 from ._losses import residuals as residuals
 from ._plot import plot_fit as plot_fit
+from ._result import FitResult as FitResult
 from ._space import ParamSpace as ParamSpace
 from ._space import param_space as param_space

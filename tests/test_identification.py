@@ -19,7 +19,8 @@ import pytest
 
 import identification as idf
 import jaxgear as jg
-from identification import _fit, with_excitation
+from identification import _fit, _loop, with_excitation
+from identification import _problem as P
 from jaxgear._params import get_path, load_config
 from jaxgear._physics.excitation import draw_excitation, excitation_force
 
@@ -139,7 +140,7 @@ def _problem(case):
     rig, target, space, _, start = case
     plan, dt = jg.make_plan(DUR, FS, dt=DT, channels=(rig.sensor,))
     # the fits' own compiled programs (prior about the start, default width)
-    return _fit._Problem(
+    return P._Problem(
         (rig,), jnp.asarray(space.theta(start)), space, (target,), (plan,), (dt,), 1.0
     )
 
@@ -149,17 +150,17 @@ def test_gradients_match_finite_differences(cwru_case):
     differences of the loss."""
     _, _, space, _, start = cwru_case
     problem = _problem(cwru_case)
-    keys = _fit._keys(0, 0, SEEDS)
+    keys = P._keys(0, 0, SEEDS)
     theta = jnp.asarray(space.theta(start))
-    value, grad, ok = _fit._value_and_grad(problem, theta, keys)
-    r, jac, ok2 = _fit._residuals_and_jacobian(problem, theta, keys)
+    value, grad, ok = P._value_and_grad(problem, theta, keys)
+    r, jac, ok2 = P._residuals_and_jacobian(problem, theta, keys)
     assert bool(ok) and bool(ok2)
     assert float(value) == pytest.approx(float(jnp.sum(r**2)), rel=1e-9)
     h = 1e-4
     for i in (2, 3):  # res_k, res_c
         e = jnp.zeros(space.size).at[i].set(h)
-        up = float(_fit._loss(problem, theta + e, keys)[0])
-        down = float(_fit._loss(problem, theta - e, keys)[0])
+        up = float(P._loss(problem, theta + e, keys)[0])
+        down = float(P._loss(problem, theta - e, keys)[0])
         fd = (up - down) / (2 * h)
         assert abs(fd) > 1e-3 * float(value)  # the loss does depend on it
         assert float(grad[i]) == pytest.approx(fd, rel=2e-3)
@@ -245,7 +246,7 @@ def test_nan_guard_rejects_steps_and_shrinks_the_rate(cwru_case, monkeypatch, ca
     def poisoned(problem, theta, keys):
         return jnp.nan, jnp.full_like(theta, jnp.nan), jnp.array(True)
 
-    monkeypatch.setattr(_fit, "_value_and_grad", poisoned)
+    monkeypatch.setattr(_loop, "_value_and_grad", poisoned)
     res = idf.fit(
         rig,
         target,

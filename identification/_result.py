@@ -1,0 +1,190 @@
+"""The result of a fit: fitted rig and values, Laplace covariance, identifiability.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from jaxgear import (
+    Rig,
+)
+
+from ._space import kind_of
+
+#: Relative standard deviation below which a parameter counts as identified.
+IDENTIFIED_STD = 0.05
+
+
+#: ... and above which (or above half the prior's std) the data do not constrain it.
+UNCONSTRAINED_STD = 0.5
+
+
+#: Equivalent noise bandwidth of the Hann window [bins]: neighbouring Welch bins are
+#: correlated, so the residuals carry about 1/ENBW independent values per bin.
+HANN_ENBW = 1.5
+
+
+#: Restarts must agree with the fit within this many reported std for 'identified'.
+AGREE_STD = 2.0
+
+
+@dataclasses.dataclass
+class FitResult:
+    """Outcome of `fit`.
+
+    Attributes:
+        rig: the rig with the fitted values set.
+        paths: trained parameters.
+        initial, fitted: values [SI] at the start and at the end.
+        std: Laplace standard deviations [SI] (inf where the data do not constrain).
+        rel_std: the same relative to the fitted value (std of log value).
+        status: per parameter 'identified', 'weak', 'unconstrained' (converged fits
+            only), 'not converged' or 'not computed' (``covariance=False``).
+        status_reason: per parameter, why it got its status (downgrades explained).
+        eigenvalues, eigenvectors: of the Fisher matrix J^T J / s^2 in log
+            coordinates (columns are eigenvectors, ascending eigenvalues).
+        history: objective per step (spectral loss + prior) [dB^2] (NaN: rejected).
+        initial_loss, final_loss: spectral loss (no prior) at the start and at the
+            fitted values, with the fixed seeds [dB^2].
+        steps: iterations taken; evaluations: simulations of the seed batch (loss,
+            gradient or Jacobian evaluations, line-search trials included);
+            wall_s: wall time [s]; method; message.
+        converged: the stopping criterion (module docstring) was met; reason: which
+            one, or why not; criteria: the last values of the three tests.
+        restarts: one dict per restart (start, fitted, final_loss, converged, ...);
+            spread: per parameter, largest |log(restart / fitted)| over them.
+        rigs: the fitted rig of each record (several-record fits; ``rig`` is the
+            first); record_losses: {'initial': [...], 'final': [...]} spectral loss
+            per record [dB^2] with the fixed seeds (several records only).
+    """
+
+    rig: Rig
+    paths: tuple[str, ...]
+    initial: np.ndarray
+    fitted: np.ndarray
+    std: np.ndarray
+    rel_std: np.ndarray
+    status: list[str]
+    eigenvalues: np.ndarray
+    eigenvectors: np.ndarray
+    history: list[float]
+    initial_loss: float
+    final_loss: float
+    steps: int
+    wall_s: float
+    method: str
+    message: str
+    units: list[str]
+    converged: bool = False
+    reason: str = ""
+    criteria: dict = dataclasses.field(default_factory=dict)
+    evaluations: int = 0
+    status_reason: list[str] = dataclasses.field(default_factory=list)
+    restarts: list[dict] = dataclasses.field(default_factory=list)
+    spread: np.ndarray | None = None
+    rigs: list = dataclasses.field(default_factory=list)
+    record_losses: dict = dataclasses.field(default_factory=dict)
+
+    def report(self) -> dict:
+        """JSON-serialisable summary (what ``jaxgear fit --report`` writes)."""
+
+        def num(v):
+            v = float(v)
+            return v if math.isfinite(v) else None
+
+        reasons = self.status_reason or [""] * len(self.paths)
+        params = {}
+        for i, p in enumerate(self.paths):
+            params[p] = {
+                "initial": num(self.initial[i]),
+                "fitted": num(self.fitted[i]),
+                "std": num(self.std[i]),
+                "rel_std": num(self.rel_std[i]),
+                "unit": self.units[i],
+                "kind": kind_of(p),
+                "status": self.status[i],
+                "status_reason": reasons[i],
+            }
+            if self.restarts:
+                params[p]["restart_fitted"] = [num(r["fitted"][i]) for r in self.restarts]
+                params[p]["spread"] = num(self.spread[i])
+        return {
+            "method": self.method,
+            "converged": bool(self.converged),
+            "reason": self.reason,
+            "criteria": {
+                k: num(v) if isinstance(v, float) else v for k, v in self.criteria.items()
+            },
+            "initial_loss": num(self.initial_loss),
+            "final_loss": num(self.final_loss),
+            "initial_rms_db": num(math.sqrt(self.initial_loss)),
+            "final_rms_db": num(math.sqrt(max(self.final_loss, 0.0))),
+            "steps": self.steps,
+            "evaluations": self.evaluations,
+            "wall_s": self.wall_s,
+            "message": self.message,
+            "params": params,
+            "restarts": [
+                {
+                    "start": [num(v) for v in r["start"]],
+                    "fitted": [num(v) for v in r["fitted"]],
+                    "final_loss": num(r["final_loss"]),
+                    "objective": num(r["objective"]),
+                    "converged": bool(r["converged"]),
+                    "reason": r["reason"],
+                    "steps": r["steps"],
+                }
+                for r in self.restarts
+            ],
+            "identifiability": {
+                "fisher_eigenvalues": [num(v) for v in self.eigenvalues],
+                "eigenvectors": {
+                    p: [num(v) for v in self.eigenvectors[i]] for i, p in enumerate(self.paths)
+                },
+                "identified_below_rel_std": IDENTIFIED_STD,
+                "unconstrained_above_rel_std": UNCONSTRAINED_STD,
+                "restarts_agree_within_std": AGREE_STD,
+            },
+            "history": [num(v) for v in self.history],
+            **(
+                {
+                    "records": [
+                        {
+                            "initial_loss": num(a),
+                            "final_loss": num(b),
+                            "final_rms_db": num(math.sqrt(max(b, 0.0))),
+                        }
+                        for a, b in zip(self.record_losses["initial"], self.record_losses["final"])
+                    ]
+                }
+                if self.record_losses
+                else {}
+            ),
+        }
+
+
+def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float):
+    """Laplace covariance of theta (log values): the spectral part of the residuals
+    (the first m) and their Jacobian give the data's Fisher matrix, with the noise
+    variance estimated from the residuals; the prior adds 1 / prior_std^2.
+
+    Returns (posterior std of each theta, eigenvalues and eigenvectors of the data's
+    Fisher matrix).
+    """
+    rd, jd = r[:m], jac[:m]
+    n = jd.shape[1]
+    s2 = HANN_ENBW * float(rd @ rd) / max(m - n, 1)
+    fisher = jd.T @ jd / s2
+    lam, vec = np.linalg.eigh(fisher)
+    if math.isfinite(prior_std):
+        std = np.sqrt(np.diag(np.linalg.inv(fisher + np.eye(n) / prior_std**2)))
+    else:
+        floor = 1e-12 * max(float(lam.max()), 1e-300)
+        flat = lam <= floor  # directions the data do not constrain at all
+        var = (vec[:, ~flat] ** 2 / lam[~flat]).sum(axis=1)
+        var[(np.abs(vec[:, flat]) > 1e-6).any(axis=1)] = np.inf
+        std = np.sqrt(var)
+    return std, lam, vec
