@@ -14,7 +14,8 @@ density ``force_psd`` [N^2/Hz] up to ``force_band`` [Hz]. It is a Catmull-Rom
 spline through Gaussian knots spaced ``h = 1 / (4 force_band)``: the knots'
 standard deviation ``sqrt(force_psd / (2 h))`` gives the PSD ``force_psd`` at low
 frequency (the spline's unit-area kernel), falling off above ``force_band``
-(tests/test_excitation.py measures the shape). ``force_band = 0`` (the default)
+(tests/test_identification.py::test_excitation_force_spectrum_is_flat_to_its_band
+measures the shape). ``force_band = 0`` (the default)
 removes it from the program altogether.
 """
 
