@@ -39,7 +39,7 @@ def files(tmp_path_factory):
     np.save(d / "noise.npy", rng.normal(size=6000))  # 0.5 s at 12 kHz: just long enough
     (d / "u.toml").write_text(jg.to_toml(jg.rig("unsw")))
     (d / "bad.toml").write_text("rig = [unclosed")
-    (d / "spec.toml").write_text(jg._dataset.example_spec())
+    (d / "spec.toml").write_text(jg.example_dataset_spec())
     (d / "outdir.npz").mkdir()
     return d
 

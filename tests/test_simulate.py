@@ -102,7 +102,7 @@ def test_bsf_line_comes_from_unequal_race_depths(batch):
 
 
 def _band_kurtosis(x):
-    y = np.real(np.asarray(jg._spectra.bandpass(x, FS, BAND)))[240:-240]  # 5 ms edges off
+    y = np.real(np.asarray(jg.bandpass(x, FS, BAND)))[240:-240]  # 5 ms edges off
     return np.mean(y**4) / np.mean(y**2) ** 2
 
 
