@@ -10,7 +10,7 @@ USAGE = (
     "jaxgear dataset SPEC.toml --out STORE.zarr [--resume] [--workers N | --scheduler ADDRESS] "
     "[--chunk N] [--no-progress]\n       jaxgear dataset --out STORE.zarr --resume    "
     "(the store's own spec)\n       jaxgear dataset --verify STORE.zarr\n"
-    "       jaxgear dataset --example"
+    "       jaxgear dataset --example [cwru-sim2real]"
 )
 
 
@@ -46,7 +46,14 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--chunk", type=int, metavar="N", help="samples per chunk (spec's, default 16)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    p.add_argument("--example", action="store_true", help="print a documented example spec")
+    p.add_argument(
+        "--example",
+        nargs="?",
+        const="",
+        metavar="NAME",
+        help="print a documented example spec (NAME: cwru-sim2real, the sim-to-real "
+        "training set; default the general example)",
+    )
     p.set_defaults(handler=_run)
 
 
@@ -55,8 +62,8 @@ def _run(a) -> None:
     from ..dataset import build_dataset, example_spec, load_spec, parse_spec
     from ..dataset._store import _store_attrs
 
-    if a.example:
-        print(example_spec(), end="")
+    if a.example is not None:
+        print(example_spec(a.example or None), end="")
         return
     if a.verify:
         _verify(a.verify)

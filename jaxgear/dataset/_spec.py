@@ -549,9 +549,25 @@ slip_seed = { dist = "integers", low = 0, high = 1000000 }  # default: 0..2**31-
 """
 
 
-def example_spec() -> str:
-    """A documented example spec (``jaxgear dataset --example``); it validates as is."""
-    return _EXAMPLE
+#: Named example specs (``jaxgear dataset --example NAME``): files in ``jaxgear/data``.
+EXAMPLES = {"cwru-sim2real": "cwru_sim2real.toml"}
+
+
+def example_spec(name: str | None = None) -> str:
+    """A documented example spec (``jaxgear dataset --example``); it validates as is.
+
+    ``name``: one of `EXAMPLES` (e.g. ``"cwru-sim2real"``, the training set of
+    ``benchmarks/sim2real.py``); default the general example above."""
+    if name is None:
+        return _EXAMPLE
+    if name not in EXAMPLES:
+        raise ParameterError(
+            f"no example spec named {name!r}; choose one of {', '.join(EXAMPLES)} "
+            "(or none for the general example)"
+        )
+    from importlib.resources import files
+
+    return files("jaxgear").joinpath("data", EXAMPLES[name]).read_text(encoding="utf-8")
 
 
 def _as_spec(spec) -> tuple[DatasetSpec, str | None]:

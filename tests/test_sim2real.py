@@ -1,0 +1,130 @@
+"""Sim-to-real benchmark (benchmarks/sim2real.py, issue 16): the example spec, the CWRU
+file-name parser on every shared record, and a tiny end-to-end run."""
+
+import importlib.util
+import json
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import jaxgear as jg
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("sim2real", REPO / "benchmarks" / "sim2real.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# label, faulted bearing, size [in], outer-race position of every shared CWRU record
+SHARED = {
+    "normal_0_97.mat": ("none", "de", 0.0, None),
+    "12k_Drive_End_B007_0_118.mat": ("ball", "de", 0.007, None),
+    "12k_Drive_End_B014_0_185.mat": ("ball", "de", 0.014, None),
+    "12k_Drive_End_B021_0_222.mat": ("ball", "de", 0.021, None),
+    "12k_Drive_End_IR007_0_105.mat": ("inner", "de", 0.007, None),
+    "12k_Drive_End_IR021_0_209.mat": ("inner", "de", 0.021, None),
+    "12k_Drive_End_IR028_0_3001.mat": ("inner", "de", 0.028, None),
+    "12k_Drive_End_OR007@6_0_130.mat": ("outer", "de", 0.007, 6),
+    "12k_Drive_End_OR014@6_0_197.mat": ("outer", "de", 0.014, 6),
+    "12k_Drive_End_OR021@6_0_234.mat": ("outer", "de", 0.021, 6),
+    "12k_Fan_End_B007_0_282.mat": ("ball", "fe", 0.007, None),
+    "12k_Fan_End_IR007_0_278.mat": ("inner", "fe", 0.007, None),
+    "12k_Fan_End_OR007@12_0_302.mat": ("outer", "fe", 0.007, 12),
+    "48k_Drive_End_B021_0_226.mat": ("ball", "de", 0.021, None),
+    "48k_Drive_End_OR007@3_0_148.mat": ("outer", "de", 0.007, 3),
+}
+
+
+def test_example_spec_parses():
+    text = jg.example_dataset_spec("cwru-sim2real")
+    spec = jg.parse_dataset_spec(text)
+    assert spec.n_samples == 256 and spec.fs == 12000.0 and spec.duration == 0.5
+    assert jg.example_dataset_spec() != text  # the general example is unchanged
+    with pytest.raises(jg.ParameterError, match="cwru-sim2real"):
+        jg.example_dataset_spec("nope")
+    # the benchmark's overrides keep it valid
+    small = _bench().training_spec("cwru", 8, 0.25, 1e-5)
+    s = jg.parse_dataset_spec(small)
+    assert (s.n_samples, s.duration, s.dt, s.rig) == (8, 0.25, 1e-5, "cwru")
+
+
+def test_cli_prints_the_named_example(capsys):
+    from jaxgear.cli import main
+
+    main(["dataset", "--example", "cwru-sim2real"])
+    assert capsys.readouterr().out == jg.example_dataset_spec("cwru-sim2real")
+    main(["dataset", "--example"])
+    assert capsys.readouterr().out == jg.example_dataset_spec()
+
+
+def test_label_parser_on_every_shared_record(data_dir):
+    b = _bench()
+    files = sorted(p.name for p in (data_dir / "cwru").glob("*.mat"))
+    assert set(files) == set(SHARED), "a shared CWRU record without an expected label here"
+    for name in files:
+        info = b.parse_cwru_name(name)
+        assert (info["label"], info["bearing"], info["size_in"], info["position"]) == SHARED[
+            name
+        ], name
+        assert info["load_hp"] == 0
+    assert b.parse_cwru_name("48k_Drive_End_OR021@3_2_247.mat")["fs"] == 48000.0
+    assert b.parse_cwru_name("normal_3_100.mat")["load_hp"] == 3
+    with pytest.raises(ValueError):
+        b.parse_cwru_name("97.mat")
+
+
+def test_features_are_gain_invariant_and_rate_independent():
+    b = _bench()
+    rng = np.random.default_rng(0)
+    g = jg.bearing("skf6205")
+    fs48 = 48000.0
+    t = np.arange(int(0.5 * fs48)) / fs48
+    bpfo = float(jg.fault_frequencies(g, 29.95).bpfo)
+    x48 = rng.normal(size=t.size) + 3 * np.sin(2 * np.pi * 3000 * t) * (
+        np.sin(np.pi * bpfo * t) ** 40
+    )
+    x12 = b.to_feature_rate(x48, fs48)
+    assert x12.size == t.size // 4
+    f1 = b.features(x12, b.FS, g, 29.95)
+    f2 = b.features(7.5 * x12, b.FS, g, 29.95)
+    assert f1.keys() == f2.keys()
+    np.testing.assert_allclose([f1[k] for k in f1], [f2[k] for k in f1], atol=1e-9)
+    assert f1["lines.max.score_outer"] > f1["lines.max.score_inner"] + 10
+
+
+def test_end_to_end_tiny(tmp_path, data_dir):
+    """8 simulated signals of 0.25 s, three measured records: the pipeline runs and the
+    JSON is whole (the accuracy of so small a set means nothing)."""
+    records = tmp_path / "records"
+    records.mkdir()
+    for name in (
+        "normal_0_97.mat",
+        "12k_Drive_End_IR007_0_105.mat",
+        "48k_Drive_End_OR007@3_0_148.mat",
+    ):
+        shutil.copy(data_dir / "cwru" / name, records / name)
+    out = tmp_path / "s2r.json"
+    args = [sys.executable, str(REPO / "benchmarks" / "sim2real.py"), "--records", str(records),
+            "--samples", "8", "--piece-s", "0.25", "--dt", "1e-5", "--chunk", "8",
+            "--cache", str(tmp_path / "cache"), "--json", str(out), "--no-progress",
+            "--classifier", "forest"]  # fmt: skip
+    subprocess.run(args, check=True, timeout=240, capture_output=True, text=True)
+    r = json.loads(out.read_text())
+    assert r["training"]["measured_records_used"] == 0
+    assert r["training"]["n_signals"] == 8
+    assert [x["file"] for x in r["records"]] == sorted(p.name for p in records.iterdir())
+    cm = np.array(r["test"]["confusion"]["matrix"])
+    assert cm.shape == (4, 4) and cm.sum() == r["test"]["n_pieces"] == 20 + 40 + 10
+    assert cm.sum(axis=1).tolist() == [20, 10, 40, 0]  # none, outer, inner, ball
+    assert 0.0 <= r["test"]["accuracy"] <= 1.0
+    # a second run reuses the store by its spec hash
+    subprocess.run(args, check=True, timeout=240, capture_output=True, text=True)
+    assert json.loads(out.read_text())["training"]["reused_store"] is True
