@@ -116,6 +116,159 @@ def test_ball_records_as_the_literature_reports_them(data_dir):
     assert max(fund, key=fund.get) == "2xbsf" and fund["2xbsf"] < 20.0
 
 
+# Every shared record through the default chain (docs/diagnose_cwru.md, made by
+# benchmarks/diagnose_cwru.py): the file's label, and what the method finds where the
+# record shows another signature. 118 shows BPFO (data README). 197 (OR 0.014 @6) shows
+# an inner-race comb at 5.389x shaft with shaft sidebands, stronger than its outer-race
+# comb at 3.612x (the two sum to 9x shaft: one contact angle); 302 (fan-end OR @12) shows
+# the fan-end bearing's BPFI on FE and no BPFO. 185, 282 (ball) and 3001 show no family
+# clearly: none, never a guess.
+LABELS = {
+    "cwru/12k_Drive_End_B007_0_118.mat": "ball",
+    "cwru/12k_Drive_End_B014_0_185.mat": "ball",
+    "cwru/12k_Drive_End_B021_0_222.mat": "ball",
+    "cwru/12k_Drive_End_IR007_0_105.mat": "inner",
+    "cwru/12k_Drive_End_IR021_0_209.mat": "inner",
+    "cwru/12k_Drive_End_IR028_0_3001.mat": "inner",
+    "cwru/12k_Drive_End_OR007@6_0_130.mat": "outer",
+    "cwru/12k_Drive_End_OR014@6_0_197.mat": "outer",
+    "cwru/12k_Drive_End_OR021@6_0_234.mat": "outer",
+    "cwru/12k_Fan_End_B007_0_282.mat": "ball",
+    "cwru/12k_Fan_End_IR007_0_278.mat": "inner",
+    "cwru/12k_Fan_End_OR007@12_0_302.mat": "outer",
+    "cwru/48k_Drive_End_B021_0_226.mat": "ball",
+    "cwru/48k_Drive_End_OR007@3_0_148.mat": "outer",
+    "cwru/normal_0_97.mat": "none",
+    "mfpt/InnerRaceFault_vload_3.mat": "inner",
+    "mfpt/OuterRaceFault_vload_3.mat": "outer",
+}
+SHOWS = {
+    "cwru/12k_Drive_End_B007_0_118.mat": "outer",
+    "cwru/12k_Drive_End_OR014@6_0_197.mat": "inner",
+    "cwru/12k_Fan_End_OR007@12_0_302.mat": "inner",
+    "cwru/12k_Drive_End_B014_0_185.mat": "none",
+    "cwru/12k_Fan_End_B007_0_282.mat": "none",
+    "cwru/12k_Drive_End_IR028_0_3001.mat": "none",
+}
+
+
+def _diagnose_any(path):
+    fe = "Fan_End" in path.name
+    rec = load(path, channel="FE" if fe else None)
+    name = "mfpt" if rec.meta["format"] == "mfpt" else ("skf6203" if fe else "skf6205")
+    speed_range = tuple(r / 60 for r in jg.diagnostics.CWRU_SPEED_RANGE_RPM)
+    return diagnose(rec.signal, rec.fs, jg.bearing(name), rec.shaft_hz, speed_range=speed_range)
+
+
+@pytest.mark.parametrize("name", sorted(LABELS))
+def test_every_shared_record(data_dir, name):
+    d = _diagnose_any(data_dir / name)
+    want = SHOWS.get(name, LABELS[name])
+    assert d.verdict == want, (d.verdict, d.scores, d.evidence, d.band_hz)
+    if want != "none":
+        assert d.margin_db >= 3.0 and d.confidence in ("weak", "clear")
+    assert set(d.evidence) == {"outer", "inner", "ball"}
+    json.dumps(d.as_dict(), allow_nan=False)
+
+
+def test_tacholess_speed_within_half_a_percent_of_the_file(data_dir):
+    from jaxgear.diagnostics import estimate_speed_range
+
+    rng = tuple(r / 60 for r in jg.diagnostics.CWRU_SPEED_RANGE_RPM)
+    for name in ("12k_Drive_End_OR007@6_0_130.mat", "12k_Drive_End_B021_0_222.mat",
+                 "normal_0_97.mat", "12k_Fan_End_B007_0_282.mat"):  # fmt: skip
+        rec = load(data_dir / "cwru" / name)  # its RPM is not passed on: removed
+        speed, info = estimate_speed_range(rec.signal, rec.fs, *rng)
+        assert speed == pytest.approx(rec.shaft_hz, rel=0.005)
+        assert 0.5 < info["confidence"] <= 1
+        d = diagnose(rec.signal, rec.fs, jg.bearing("skf6205"), None, speed_range=rng)
+        assert d.speed["source"] == "estimated"
+        assert d.shaft_hz == pytest.approx(rec.shaft_hz, rel=0.005)
+    with pytest.raises(jg.ParameterError, match="speed_range"):
+        diagnose(rec.signal, rec.fs, jg.bearing("skf6205"), None)
+
+
+def test_record_without_speed_and_mismatched_variable(data_dir, tmp_path, capsys):
+    path = data_dir / "cwru/12k_Drive_End_IR028_0_3001.mat"
+    rec = load(path)
+    assert rec.shaft_hz is None and rec.meta["variable"] == "X056_DE_time"
+    assert rec.meta["record"] == "3001" and any("X056" in n for n in rec.meta["notes"])
+    out = tmp_path / "d.json"
+    assert main(["diagnose", str(path), "--json", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "X056_DE_time" in err and "no RPM" in err and "estimated from the spectrum" in err
+    d = json.loads(out.read_text())
+    assert d["speed"]["source"] == "estimated" and 1790 <= d["speed"]["rpm"] <= 1800
+    assert 0 < d["speed"]["confidence"] <= 1 and d["notes"]
+    assert d["verdict"] in ("inner", "none")  # never a wrong family
+    assert main(["diagnose", str(path), "--speed-range", "1800,1720"]) == 2
+
+
+def test_fan_end_path(data_dir, tmp_path):
+    out = tmp_path / "fe.json"
+    path = data_dir / "cwru/12k_Fan_End_IR007_0_278.mat"
+    argv = ["diagnose", str(path), "--bearing", "skf6203", "--channel", "FE"]
+    assert main([*argv, "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["verdict"] == "inner" and d["bearing"] == "skf6203" and d["channel"] == "FE"
+    assert d["evidence"]["inner"]["sidebands"] > 10  # the load zone modulates it once a turn
+    out2 = tmp_path / "de.json"
+    assert main(["diagnose", str(path), "--channel", "DE", "--json", str(out2)]) == 0
+    d = json.loads(out2.read_text())  # the name says fan end: skf6203 by default
+    assert d["bearing"] == "skf6203" and d["verdict"] == "inner"
+
+
+def _series(fs, n, f0, amps, rng, res=3000.0, jitter=0.005):
+    """Impacts at rate f0 (period jittered by ``jitter``) ringing at ``res``, scaled by
+    ``amps(k, t)`` for impact k at time t."""
+    t = np.arange(400) / fs
+    ring = np.exp(-t * 2 * np.pi * res * 0.03) * np.sin(2 * np.pi * res * t)
+    x = np.zeros(n)
+    times = np.cumsum(rng.normal(1 / f0, jitter / f0, size=int(n / fs * f0) + 2))
+    for k, tk in enumerate(times[times < (n - 400) / fs]):
+        i = int(tk * fs)
+        x[i : i + 400] += amps(k, tk) * ring
+    return x
+
+
+def test_outer_series_with_misleading_lines_near_bpfi():
+    fs, n, shaft = 12000.0, 120000, 29.93
+    rng = np.random.default_rng(7)
+    g = jg.bearing("skf6205")
+    ff = jg.fault_frequencies(g, shaft).as_dict()
+    bpfo, bpfi = float(ff["bpfo"]), float(ff["bpfi"])
+    # an outer-race series alternating in strength (lines at BPFO/2 multiples: 1.5 BPFO
+    # lies 0.7 % from BPFI) ...
+    x = _series(fs, n, bpfo, lambda k, t: 1.0 + 0.3 * (k % 2), rng, jitter=0.002)
+    # ... plus a weaker series exactly at BPFI, without the shaft-rate modulation of an
+    # inner-race fault, from another source
+    x = x + _series(fs, n, bpfi, lambda k, t: 0.35, rng, res=3500.0, jitter=0.002)
+    x = x + 0.5 * np.std(x) * rng.normal(size=n)
+    d = diagnose(x, fs, g, shaft, estimate_speed=False)
+    assert d.verdict == "outer", (d.scores, d.evidence)
+    assert d.evidence["outer"]["harmonics"] > 10
+    assert d.scores["outer"] - d.scores["inner"] > 6
+    # the same with an inner-race series, modulated once a shaft turn: inner, sidebands
+    y = _series(fs, n, bpfi, lambda k, t: 1 + 0.8 * np.cos(2 * np.pi * shaft * t), rng)
+    y = y + 0.5 * np.std(y) * rng.normal(size=n)
+    d = diagnose(y, fs, g, shaft, estimate_speed=False)
+    assert d.verdict == "inner" and d.evidence["inner"]["sidebands"] > 10, d.scores
+
+
+def test_shaft_lines_are_not_ball_lines_on_the_skf6203():
+    # on the SKF 6203, 2xBSF lies 0.3 % below 4x shaft: a record whose envelope carries
+    # only shaft harmonics (an impact once a turn) must not read as a ball fault
+    fs, n, shaft = 12000.0, 120000, 29.93
+    rng = np.random.default_rng(9)
+    # (a shaft line some 20-30 dB above the SES floor, as in the CWRU records: a line far
+    # stronger leaks past the guard through the SES's rectangular window)
+    x = _series(fs, n, shaft, lambda k, t: 1.0, rng, jitter=0.0005)
+    x = x + 3 * np.std(x) * rng.normal(size=n)
+    d = diagnose(x, fs, jg.bearing("skf6203"), shaft, estimate_speed=False)
+    assert d.verdict == "none", (d.scores, d.lines["2xbsf"])
+    assert d.lines["shaft"]["db"] > 15  # the shaft line is there, and seen
+
+
 def test_loaders_name_what_they_expected(tmp_path, data_dir):
     rec = load(data_dir / "cwru/normal_0_97.mat")
     assert rec.fs == 48000.0 and rec.signal.size == 243938  # the 48 kHz baseline

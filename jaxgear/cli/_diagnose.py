@@ -29,7 +29,13 @@ def add_parser(sub) -> None:
         action="store_true",
         help="use the nominal speed as is (default: refine it within +-0.5 %%)",
     )
-    g.add_argument("--whiten", action="store_true", help="cepstrum pre-whitening first")
+    g.add_argument(
+        "--speed-range",
+        metavar="RPM_LO,RPM_HI",
+        help="tacho-less speed search [rpm] when the file states no speed (default for "
+        "CWRU: 1720,1800, the motor's 3 hp load to synchronous speed)",
+    )
+    g.add_argument("--whiten", action="store_true", help="cepstrum pre-whitening only")
     g.add_argument("--json", help="write the diagnosis as JSON")
     g.add_argument("--plot", help="write the kurtogram / PSD / SES figure")
     g.set_defaults(handler=run)
@@ -40,6 +46,7 @@ def run(a) -> None:
 
     from ..diagnostics._kurtogram import kurtogram
     from ..diagnostics._loaders import AtomicOutputs, check_number, check_output, load
+    from ..diagnostics._speed import CWRU_SPEED_RANGE_RPM
     from ..diagnostics._verdict import check_record, diagnose
 
     check_number(a.fs, "--fs")
@@ -66,6 +73,8 @@ def run(a) -> None:
         geometry = jg.custom_bearing(int(n), db, dp, alpha)
     else:
         name = a.bearing or {"cwru": "skf6205", "mfpt": "mfpt"}.get(rec.meta.get("format"))
+        if a.bearing is None and "_Fan_End_" in str(rec.meta.get("file", "")):
+            name = "skf6203"  # a CWRU fan-end fault record: the fan-end bearing
         if name is None and rec.meta.get("format") == "npz":
             block = rec.meta.get("fault", {}).get("block")
             params = rec.meta.get("params", {}).get("blocks", {}).get(block, {}).get("geometry")
@@ -76,18 +85,48 @@ def run(a) -> None:
             raise jg.ParameterError("no bearing known for this file: give --bearing or --geometry")
         if name != "from-file":
             geometry = jg.bearing(name)
+    for note in rec.meta.get("notes", ()):
+        say(f"jaxgear: note: {a.file}: {note}")
+    speed_range = None
+    if a.speed_range is not None:
+        try:
+            lo, hi = (float(v) for v in a.speed_range.split(","))
+        except ValueError:
+            raise jg.ParameterError(
+                f"--speed-range expects RPM_LO,RPM_HI, got {a.speed_range!r}"
+            ) from None
+        check_number(lo, "--speed-range low")
+        check_number(hi, "--speed-range high")
+        if not lo < hi:
+            raise jg.ParameterError(f"--speed-range needs low < high, got {a.speed_range!r}")
+        speed_range = (lo / 60.0, hi / 60.0)
     shaft = a.shaft_hz if a.shaft_hz is not None else rec.shaft_hz
-    if shaft is None:
-        raise jg.ParameterError("no shaft speed in the file: give --shaft-hz")
-    if a.shaft_hz is None and not (isinstance(shaft, (int, float)) and shaft > 0):
+    if shaft is None and speed_range is None and rec.meta.get("format") == "cwru":
+        speed_range = tuple(r / 60.0 for r in CWRU_SPEED_RANGE_RPM)
+    if shaft is None and speed_range is None:
+        raise jg.ParameterError("no shaft speed in the file: give --shaft-hz or --speed-range")
+    if shaft is not None and not (isinstance(shaft, (int, float)) and shaft > 0):
         raise jg.ParameterError(f"the file's shaft speed {shaft!r} is unusable: give --shaft-hz")
-    check_record(rec.signal, rec.fs, geometry, shaft)  # before any work
+    check_record(rec.signal, rec.fs, geometry, shaft or speed_range[1])  # before any work
     d = diagnose(
-        rec.signal, rec.fs, geometry, shaft, estimate_speed=not a.no_speed_estimate, whiten=a.whiten
+        rec.signal,
+        rec.fs,
+        geometry,
+        shaft,
+        estimate_speed=not a.no_speed_estimate,
+        whiten=a.whiten,
+        speed_range=speed_range,
     )
+    if shaft is None:
+        say(
+            f"jaxgear: note: shaft speed estimated from the spectrum: {d.speed['rpm']:.1f} rpm "
+            f"(confidence {d.speed['confidence']:.2f})"
+        )
     out = {**d.as_dict(), "file": str(a.file), "bearing": geometry.name}
+    out["channel"] = rec.meta.get("channel")
+    out["notes"] = list(rec.meta.get("notes", ()))
     print(
-        f"{a.file}: verdict {d.verdict} (margin {d.margin_db:.1f} dB), band "
+        f"{a.file}: verdict {d.verdict} ({d.confidence}, margin {d.margin_db:.1f} dB), band "
         f"{d.band_hz[0]:.0f}-{d.band_hz[1]:.0f} Hz, shaft {d.shaft_hz:.3f} Hz; scores "
         + ", ".join(f"{k} {v:.1f} dB" for k, v in d.scores.items())
     )

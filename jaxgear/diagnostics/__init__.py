@@ -4,6 +4,7 @@ fast kurtogram, the squared envelope spectrum, the fault verdict, and figures.
 Runs on measured and simulated signals alike (NumPy/SciPy; no simulation needed).
 """
 
+from ._evidence import family_evidence as family_evidence
 from ._kurtogram import Kurtogram as Kurtogram
 from ._kurtogram import envelope_kurtosis as envelope_kurtosis
 from ._kurtogram import kurtogram as kurtogram
@@ -20,7 +21,10 @@ from ._spectra import bandpass as bandpass
 from ._spectra import line_db as line_db
 from ._spectra import squared_envelope_spectrum as squared_envelope_spectrum
 from ._spectra import welch_psd as welch_psd
+from ._speed import CWRU_SPEED_RANGE_RPM as CWRU_SPEED_RANGE_RPM
+from ._speed import estimate_speed_range as estimate_speed_range
 from ._verdict import FAMILIES as FAMILIES
+from ._verdict import ROUTES as ROUTES
 from ._verdict import Diagnosis as Diagnosis
 from ._verdict import check_record as check_record
 from ._verdict import diagnose as diagnose

@@ -1,18 +1,24 @@
-"""Bearing diagnostics: pre-whitening, shaft-speed estimate, fault-line scoring, verdict.
+"""Bearing diagnostics: the verdict chain, from a record to a fault family.
 
-The chain follows Randall & Antoni (MSSP 25 (2011) 485-520) and the seed paper's
-section 5: cepstrum pre-whitening (optional), a band chosen by the fast kurtogram,
-the squared envelope spectrum (SES) of that band, and the level of each
-characteristic line in dB above the local median of the SES.
+The chain follows Randall & Antoni (MSSP 25 (2011) 485-520) and Smith & Randall's CWRU
+benchmark (MSSP 64-65 (2015) 100-131): a band chosen by the fast kurtogram, the squared
+envelope spectrum (SES) of that band, and each fault family's evidence in it
+(`_evidence`: combs searched jointly with their harmonics, shaft lines and other
+families' lines kept out, shaft sidebands for inner, cage sidebands for ball).
 
-Verdict: each fault family has a score, the mean over its first `HARMONICS` harmonics
-of the line level (negative levels count as 0): outer = BPFO, inner = BPFI, ball =
-2xBSF. The largest score wins if it reaches `VERDICT_DB`, otherwise the verdict is
-``none``; the margin is the winner's lead over the runner-up. The band is the
-kurtogram's best; if its SES shows no fault, the next `TOP_BANDS` - 1 most impulsive
-bands are tried in order (impulsiveness can come from sources other than the bearing),
-and the first that shows one is kept. Averaging harmonics keeps a single coincident
-line (e.g. a BPFI sideband landing on 2xBSF) from deciding.
+One fixed method, in `ROUTES` order: the record as it is (``raw``), then, only if no band
+of it shows a fault, the record after cepstrum pre-whitening (``cpw``: it removes the
+discrete lines that can mask a weak bearing series). Within a route the kurtogram's
+`TOP_BANDS` most impulsive bands are tried, most impulsive first, and the first that
+shows a fault decides (impulsiveness can come from sources other than the bearing). A
+band shows a fault when the best family scores at least `VERDICT_DB` and leads the
+runner-up by at least `MIN_MARGIN_DB`; otherwise the verdict is ``none``, not a guess.
+Confidence: ``clear`` (score >= `CLEAR_DB` and margin >= `CLEAR_MARGIN_DB`), ``weak``
+or ``none``.
+
+Shaft speed: the given one refined within +-0.5 % (`estimate_shaft_speed`); with none
+given, estimated tacho-less over ``speed_range`` (`estimate_speed_range`), reported with
+its confidence in ``Diagnosis.speed``.
 
 A record the analysis cannot resolve is a `ParameterError` naming why (`check_record`):
 a rate or speed that is not a positive finite number, fault lines too close to the
@@ -31,14 +37,20 @@ import numpy as np
 from .._errors import ParameterError
 from .._physics.geometry import BearingGeometry
 from .._physics.kinematics import fault_frequencies
+from ._evidence import FAMILIES as FAMILIES
+from ._evidence import family_evidence as family_evidence
+from ._evidence import family_scores, measure
 from ._kurtogram import envelope_kurtosis, kurtogram
-from ._spectra import line_db, squared_envelope_spectrum
+from ._spectra import squared_envelope_spectrum
+from ._speed import estimate_shaft_speed as estimate_shaft_speed
+from ._speed import estimate_speed_range as estimate_speed_range
 
-HARMONICS = 3
-VERDICT_DB = 10.0
+VERDICT_DB = 10.0  # a family score this high is a line well above the SES floor
+MIN_MARGIN_DB = 3.0  # a lead under this is a guess between families: not a verdict
+CLEAR_DB = 15.0  # "clear": the level the data README counts as a clear line
+CLEAR_MARGIN_DB = 6.0
 TOP_BANDS = 3
-LINE_TOL = 0.006  # relative search half-width of a line: recordings drift (MFPT: -0.46 %)
-FAMILIES = {"outer": "bpfo", "inner": "bpfi", "ball": "2xbsf"}
+ROUTES = ("raw", "cpw")
 MIN_DURATION = 0.5  # s: SES bins of 2 Hz or finer, so each line's +-10 Hz has >= 7 bins
 MIN_SAMPLES = 2048  # the kurtogram's narrowest bands (fs/128) hold >= 16 samples
 MIN_BAND_HZ = 600.0  # narrowest envelope band the kurtogram may choose
@@ -99,40 +111,40 @@ def orders(freqs, shaft_hz: float) -> np.ndarray:
     return np.asarray(freqs) / shaft_hz
 
 
-def estimate_shaft_speed(
-    x, fs: float, nominal: float, rel_range: float = 0.005, harmonics: int = 10
-) -> float:
-    """Shaft speed [Hz] within +-rel_range of ``nominal``: the comb of its first
-    harmonics with the most power in the spectrum (interpolated between bins). Returns
-    ``nominal`` if no comb stands out (2x the median over the search range). The range
-    is narrow on purpose: recordings drift a little from their nominal speed, and a
-    wide search locks onto other machine lines."""
-    x = np.asarray(x, dtype=float)
-    power = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(x.size))) ** 2
-    df = fs / x.size
-    grid = nominal * (1 + np.linspace(-rel_range, rel_range, 201))
-    score = np.zeros(grid.size)
-    for h in range(1, harmonics + 1):
-        score += np.interp(h * grid, np.arange(power.size) * df, power)
-    best = int(np.argmax(score))
-    return float(grid[best]) if score[best] > 2 * np.median(score) else float(nominal)
-
-
 @dataclasses.dataclass(frozen=True)
 class Diagnosis:
-    """Result of `diagnose` (JSON-ready with `as_dict`)."""
+    """Result of `diagnose` (JSON-ready with `as_dict`).
+
+    ``band_hz``, ``kurtosis``, ``lines`` and ``route`` are those of the SES that decided
+    (or of the first tried, for ``none``); ``scores`` and ``evidence`` (per family:
+    fundamental, harmonics, sidebands [dB]) are read from it; ``confidence`` is
+    ``clear``, ``weak`` or ``none``; ``speed`` says where the shaft speed came from
+    (``source`` given or estimated, ``hz``, ``rpm``, and the tacho-less search's
+    ``confidence``); ``tried`` lists each route and band tried with its scores.
+    """
 
     fs: float
     shaft_hz: float
     band_hz: tuple[float, float]
     kurtosis: float
-    lines: dict  # name -> {"hz", "db"} (fundamentals, harmonics "2xbpfo"..., sidebands)
+    lines: dict  # name -> {"hz", "db", "peak_hz", ["family", "explained_by"]}
     scores: dict  # family -> dB
     verdict: str
     margin_db: float
+    route: str = "raw"
+    evidence: dict = dataclasses.field(default_factory=dict)
+    confidence: str = "none"
+    speed: dict = dataclasses.field(default_factory=dict)
+    tried: list = dataclasses.field(default_factory=list)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def _decide(scores: dict) -> tuple[str, float]:
+    ranked = sorted(scores, key=scores.get, reverse=True)
+    top, margin = scores[ranked[0]], round(scores[ranked[0]] - scores[ranked[1]], 2)
+    return (ranked[0] if top >= VERDICT_DB and margin >= MIN_MARGIN_DB else "none"), margin
 
 
 def score_lines(
@@ -140,89 +152,105 @@ def score_lines(
 ) -> tuple[dict, dict, str, float]:
     """Line levels of the SES of ``band``, family scores, verdict and margin."""
     f, s = squared_envelope_spectrum(np.asarray(x, dtype=float), fs, band)
-    s = np.asarray(s)
-    ff = fault_frequencies(geometry, shaft_hz).as_dict()
-    df = f[1] - f[0]
-    lines = {}
+    ff = {k: float(v) for k, v in fault_frequencies(geometry, shaft_hz).as_dict().items()}
+    lines = measure(np.asarray(f), np.asarray(s), ff, float(shaft_hz))
+    scores = family_scores(lines)
+    return (lines, scores, *_decide(scores))
 
-    def level(name, hz):
-        tol = max(1, int(np.ceil(LINE_TOL * hz / df)))  # speed drift
-        db, peak = line_db(f, s, hz, tol_bins=tol)
-        lines[name] = {"hz": round(hz, 3), "db": round(db, 2), "peak_hz": round(peak, 3)}
-        return db
 
-    for name in ("ftf", "bpfo", "bpfi", "bsf", "2xbsf"):
-        for h in range(1, HARMONICS + 1):
-            if h * ff[name] < f[-1] * 0.9:
-                level(name if h == 1 else f"{h}x{name}", h * ff[name])
-    for sign, tag in ((-1, "-"), (1, "+")):
-        level(f"bpfi{tag}shaft", ff["bpfi"] + sign * ff["shaft"])
-        level(f"2xbsf{tag}ftf", ff["2xbsf"] + sign * ff["ftf"])
-        level(f"bpfo{tag}ftf", ff["bpfo"] + sign * ff["ftf"])
-    scores = {}
-    for family, name in FAMILIES.items():
-        keys = [name] + [f"{h}x{name}" for h in range(2, HARMONICS + 1)]
-        vals = [max(lines[k]["db"], 0.0) for k in keys if k in lines]
-        scores[family] = round(float(np.mean(vals)), 2)
-    ranked = sorted(scores, key=scores.get, reverse=True)
-    top, second = scores[ranked[0]], scores[ranked[1]]
-    verdict = ranked[0] if top >= VERDICT_DB else "none"
-    return lines, scores, verdict, round(top - second, 2)
+def route_signal(x, route: str) -> np.ndarray:
+    """The record as a route sees it: ``raw``, or ``cpw`` (cepstrum pre-whitening)."""
+    if route == "raw":
+        return np.asarray(x, dtype=float)
+    if route == "cpw":
+        return prewhiten(x)
+    raise ParameterError(f"unknown route {route!r}; expected one of {', '.join(ROUTES)}")
+
+
+def _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range):
+    if shaft_hz is None:
+        if speed_range is None:
+            raise ParameterError("no shaft speed: give shaft_hz or a speed_range to search")
+        lo, hi = (_number(v, "speed range") for v in speed_range)
+        check_record(x, fs, geometry, hi)
+        found, info = estimate_speed_range(x, fs, lo, hi)
+        return found, {"source": "estimated", **info, "hz": round(found, 4),
+                       "rpm": round(60 * found, 2)}  # fmt: skip
+    check_record(x, fs, geometry, shaft_hz)
+    speed = estimate_shaft_speed(x, fs, float(shaft_hz)) if estimate_speed else float(shaft_hz)
+    info = {"source": "given", "nominal_hz": float(shaft_hz), "refined": bool(estimate_speed)}
+    return speed, {**info, "hz": round(speed, 4), "rpm": round(60 * speed, 2)}
 
 
 def diagnose(
     x,
     fs: float,
     geometry: BearingGeometry,
-    shaft_hz: float,
+    shaft_hz: float | None,
     *,
     estimate_speed: bool = True,
+    speed_range: tuple[float, float] | None = None,
     band: tuple[float, float] | None = None,
     max_level: int = 6,
     whiten: bool = False,
+    routes: tuple[str, ...] = ROUTES,
 ) -> Diagnosis:
-    """Diagnose one record: speed estimate, kurtogram band, SES line scoring, verdict.
+    """Diagnose one record: speed, kurtogram bands per route, family evidence, verdict.
 
     Args:
-        x: signal. fs: sample rate [Hz]. geometry: the bearing. shaft_hz: nominal speed.
-        estimate_speed: refine ``shaft_hz`` from the spectrum (+-2 %).
+        x: signal. fs: sample rate [Hz]. geometry: the bearing.
+        shaft_hz: nominal speed [Hz]; None: estimated tacho-less over ``speed_range``.
+        estimate_speed: refine ``shaft_hz`` from the spectrum (+-0.5 %).
+        speed_range: (low, high) [Hz] searched when ``shaft_hz`` is None.
         band: envelope band [Hz]; default the kurtogram's choice among bands at least
             max(600 Hz, 3x the highest fault line) wide.
-        whiten: apply cepstrum pre-whitening first.
+        whiten: cepstrum pre-whitening only (the same as ``routes=("cpw",)``).
+        routes: the routes tried in order (module notes), from `ROUTES`.
     """
     x = np.asarray(x, dtype=float)
-    check_record(x, fs, geometry, shaft_hz)
-    fs, shaft_hz = float(fs), float(shaft_hz)
-    speed = estimate_shaft_speed(x, fs, shaft_hz) if estimate_speed else float(shaft_hz)
-    y = prewhiten(x) if whiten else x
+    fs = _number(fs, "fs (the sample rate)")
+    speed, speed_info = _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range)
+    routes = ("cpw",) if whiten else tuple(routes)
+    if not routes or any(r not in ROUTES for r in routes):
+        raise ParameterError(f"routes must be some of {', '.join(ROUTES)}, got {routes!r}")
     ff = fault_frequencies(geometry, speed).as_dict()
-    kg = kurtogram(
-        y,
-        fs,
-        max_level=max_level,
-        min_bandwidth=max(600.0, 3 * max(ff["bpfi"], ff["2xbsf"], ff["bpfo"])),
-    )
+    min_bw = max(MIN_BAND_HZ, 3 * max(float(ff["bpfi"]), float(ff["2xbsf"]), float(ff["bpfo"])))
     if band is not None:
         lo, hi = (float(b) for b in band)
         if not (0 <= lo < hi <= fs / 2):
             raise ParameterError(f"band must satisfy 0 <= low < high <= fs/2, got {band!r}")
-        spec = np.fft.fft(y - y.mean())
-        k = np.arange(int(np.ceil(lo * y.size / fs)), int(np.floor(hi * y.size / fs)) + 1)
-        kurt = envelope_kurtosis(spec[k])
-        candidates = [((lo, hi), kurt if np.isfinite(kurt) else 0.0)]
-    else:  # the kurtogram's best bands, best first
-        candidates = kg.top(TOP_BANDS)
-    results = []
-    for b, k in candidates:
-        b = (max(b[0], 1.0), b[1])
-        results.append((b, k, *score_lines(y, fs, geometry, speed, b)))
-        if results[-1][4] != "none":
-            break  # the first (most impulsive) band that shows a fault decides
-    b, k, lines, scores, verdict, margin = results[-1] if results[-1][4] != "none" else results[0]
+    tried, first, chosen = [], None, None
+    for route in routes:
+        y = route_signal(x, route)
+        if band is not None:
+            spec = np.fft.fft(y - y.mean())
+            k = np.arange(int(np.ceil(lo * y.size / fs)), int(np.floor(hi * y.size / fs)) + 1)
+            kurt = envelope_kurtosis(spec[k])
+            candidates = [((lo, hi), kurt if np.isfinite(kurt) else 0.0)]
+        else:  # the kurtogram's most impulsive bands, most impulsive first
+            candidates = kurtogram(y, fs, max_level=max_level, min_bandwidth=min_bw).top(TOP_BANDS)
+        for b, k in candidates:
+            b = (max(b[0], 1.0), b[1])
+            lines, scores, verdict, margin = score_lines(y, fs, geometry, speed, b)
+            result = (route, b, float(k), lines, scores, verdict, margin)
+            first = first or result
+            tried.append({"route": route, "band_hz": [round(b[0], 1), round(b[1], 1)],
+                          "kurtosis": round(float(k), 3), "scores": scores})  # fmt: skip
+            if verdict != "none":
+                chosen = result
+                break
+        if chosen:
+            break
+    route, b, k, lines, scores, verdict, margin = chosen or first
+    top = max(scores.values())
+    confidence = "none" if verdict == "none" else "weak"
+    if verdict != "none" and top >= CLEAR_DB and margin >= CLEAR_MARGIN_DB:
+        confidence = "clear"
     numbers = [speed, k, margin, *b, *scores.values()]
-    numbers += [v for d in lines.values() for v in d.values()]
+    numbers += [v for d in lines.values() for v in d.values() if not isinstance(v, str)]
     if not all(math.isfinite(v) for v in numbers):  # cannot happen after check_record
         raise ParameterError("the diagnosis has non-finite values: the record is degenerate")
     return Diagnosis(
-        float(fs), speed, (float(b[0]), float(b[1])), float(k), lines, scores, verdict, margin
-    )
+        fs, speed, (float(b[0]), float(b[1])), k, lines, scores, verdict, margin,
+        route, family_evidence(lines), confidence, speed_info, tried,
+    )  # fmt: skip

@@ -1,0 +1,157 @@
+"""`jaxgear.diagnose` on every CWRU (and MFPT) record in one or more folders, labels
+parsed from the file names, one fixed method (the default chain): per record the
+verdict, its confidence and margin, route and band, speed source, and a per-category
+table (dataset x end x fault@position x size x load), as JSON and markdown.
+
+    python benchmarks/diagnose_cwru.py --records ../shared/data/cwru ../shared/data/mfpt \\
+        --json docs/diagnose_cwru.json --markdown docs/diagnose_cwru.md
+
+Names as the CWRU archive mirrors spell them (e.g. yyxyz/CaseWesternReserveUniversityData):
+``<12k|48k>_<Drive|Fan>_End_<IR|OR|B><size>[@pos]_<load>_<record>.mat`` and
+``normal_<load>_<record>.mat``; MFPT ``InnerRaceFault_*`` / ``OuterRaceFault_*``. A
+fan-end record is read on its FE channel with the SKF 6203, a drive-end one on DE with the
+SKF 6205; a file with no speed gets the tacho-less estimate over the motor's range
+(`jaxgear.diagnostics.CWRU_SPEED_RANGE_RPM`). Files of other names are skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import re
+import sys
+import time
+
+FAULTS = {"IR": "inner", "OR": "outer", "B": "ball"}
+CWRU_NAME = re.compile(
+    r"(?P<rate>12|48)k_(?P<end>Drive|Fan)_End_(?P<kind>IR|OR|B)(?P<size>\d{3})(@(?P<pos>\d+))?"
+    r"_(?P<load>\d)_(?P<record>\d+)\.mat$"
+)
+
+
+def label(name: str) -> dict | None:
+    """The record's label from its file name, or None for a name of no known form."""
+    m = CWRU_NAME.match(name)
+    if m:
+        return {
+            "dataset": "cwru",
+            "end": "DE" if m["end"] == "Drive" else "FE",
+            "fault": FAULTS[m["kind"]],
+            "position": m["pos"],
+            "size_in": int(m["size"]) / 1000,
+            "load_hp": int(m["load"]),
+            "record": m["record"],
+        }
+    m = re.match(r"normal_(\d)_(\d+)\.mat$", name)
+    if m:
+        return {"dataset": "cwru", "end": "DE", "fault": "none", "position": None,
+                "size_in": 0.0, "load_hp": int(m[1]), "record": m[2]}  # fmt: skip
+    m = re.match(r"(Inner|Outer)RaceFault_", name)
+    if m:
+        return {"dataset": "mfpt", "end": "-", "fault": m[1].lower(), "position": None,
+                "size_in": None, "load_hp": None, "record": name.removesuffix(".mat")}  # fmt: skip
+    return None
+
+
+def run(paths) -> list[dict]:
+    import jaxgear as jg
+    from jaxgear.diagnostics import CWRU_SPEED_RANGE_RPM, load
+
+    speed_range = tuple(r / 60.0 for r in CWRU_SPEED_RANGE_RPM)
+    rows = []
+    for p in paths:
+        lab = label(p.name)
+        if lab is None:
+            continue
+        fe = lab["end"] == "FE"
+        rec = load(p, channel="FE" if fe else None)
+        bearing = "mfpt" if lab["dataset"] == "mfpt" else ("skf6203" if fe else "skf6205")
+        t = time.perf_counter()
+        d = jg.diagnose(rec.signal, rec.fs, jg.bearing(bearing), rec.shaft_hz,
+                        speed_range=speed_range)  # fmt: skip
+        rows.append(
+            {
+                "file": p.name,
+                **lab,
+                "bearing": bearing,
+                "channel": "FE" if fe else "DE",
+                "verdict": d.verdict,
+                "correct": d.verdict == lab["fault"],
+                "confidence": d.confidence,
+                "margin_db": d.margin_db,
+                "route": d.route,
+                "band_hz": [round(b) for b in d.band_hz],
+                "scores": d.scores,
+                "evidence": d.evidence,
+                "speed": d.speed,
+                "notes": rec.meta.get("notes", []),
+                "wall_s": round(time.perf_counter() - t, 2),
+            }
+        )
+        print(f"{p.name}: {d.verdict} ({d.margin_db:.1f} dB)", file=sys.stderr)
+    return rows
+
+
+def _category(r) -> str:
+    pos = f"@{r['position']}" if r["position"] else ""
+    size = f" {r['size_in']:.3f} in" if r["size_in"] else ""
+    load = f" {r['load_hp']} hp" if r["load_hp"] is not None else ""
+    return f"{r['dataset']} {r['end']} {r['fault']}{pos}{size}{load}"
+
+
+def categories(rows) -> dict:
+    """Per category (dataset, end, fault@position, size, load): n, correct, and the
+    count of each verdict."""
+    out = {}
+    for r in rows:
+        c = out.setdefault(_category(r), {"n": 0, "correct": 0, "verdicts": {}})
+        c["n"] += 1
+        c["correct"] += int(r["correct"])
+        c["verdicts"][r["verdict"]] = c["verdicts"].get(r["verdict"], 0) + 1
+    return dict(sorted(out.items()))
+
+
+def markdown(rows) -> str:
+    lines = [
+        "| record | label | verdict | confidence, margin | route, band | speed |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in rows:
+        lead = max(r["scores"], key=r["scores"].get)
+        verdict = r["verdict"] if r["verdict"] != "none" else f"none (lead {lead})"
+        mark = "" if r["correct"] else " ✗"
+        speed = f"{r['speed']['rpm']:.0f} rpm {r['speed']['source']}"
+        lines.append(
+            f"| {r['file'].removesuffix('.mat')} | {_category(r)} | {verdict}{mark} | "
+            f"{r['confidence']}, {r['margin_db']:.1f} dB | {r['route']}, "
+            f"{r['band_hz'][0] / 1e3:.3g}-{r['band_hz'][1] / 1e3:.3g} kHz | {speed} |"
+        )
+    lines += ["", "| category | right | verdicts |", "| --- | --- | --- |"]
+    for k, v in categories(rows).items():
+        seen = ", ".join(f"{n} {c}" for c, n in sorted(v["verdicts"].items()))
+        lines.append(f"| {k} | {v['correct']}/{v['n']} | {seen} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--records", nargs="+", required=True, help="folders of .mat records")
+    ap.add_argument("--json", help="write the rows and the category table as JSON")
+    ap.add_argument("--markdown", help="write the markdown tables")
+    a = ap.parse_args(argv)
+    paths = sorted(p for d in a.records for p in pathlib.Path(d).glob("*.mat"))
+    rows = run(paths)
+    text = markdown(rows)
+    print(text)
+    if a.json:
+        out = {"method": "jaxgear.diagnose default chain", "rows": rows,
+               "categories": categories(rows)}  # fmt: skip
+        pathlib.Path(a.json).write_text(json.dumps(out, indent=1, allow_nan=False) + "\n")
+    if a.markdown:
+        pathlib.Path(a.markdown).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

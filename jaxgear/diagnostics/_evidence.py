@@ -1,0 +1,218 @@
+"""Per-family evidence in a squared envelope spectrum (SES): combs, sidebands, and which
+family a shared line belongs to.
+
+Each fault family is a comb: outer BPFO, inner BPFI, ball 2xBSF (a ball defect strikes
+both races once a spin turn). Its fundamental f0 is searched near the kinematic value
+(``LINE_TOL``; ball lines also ``BALL_SLIP`` below it, since rolling elements slip and
+their lines fall low), jointly with its harmonics: f0 is the candidate whose first
+``HARMONICS`` multiples hold the most level (a fault series is one comb of exact
+multiples, so a stray line near the fundamental with no harmonics at its multiples does
+not win). Levels are in dB above the local median of the SES (`line_db`'s convention).
+
+Two kinds of lines are not a family's, whatever their frequency:
+* shaft harmonics: a bin nearer a shaft harmonic than to the line looked for is left
+  out of that line's search (shaft-locked modulation is common in an SES, and on the
+  SKF 6203 2xBSF lies 0.3 % from 4x shaft);
+* another family's lines: a line that falls (within ``SHARED_TOL``) on a line of a
+  family whose fundamental is stronger is that family's and counts 0 here. The lines
+  of each family: outer, multiples of BPFO / 2 (an outer-race series often alternates
+  in strength, which puts lines at BPFO / 2 multiples: on the SKF 6205 1.5 BPFO lies
+  0.7 % from BPFI); inner, BPFI harmonics and their shaft sidebands (the load zone
+  modulates an inner-race series once a turn); ball, 2xBSF harmonics with cage (FTF)
+  sidebands and BSF.
+
+Family evidence: ``fundamental``, ``harmonics`` (mean of the 2nd and 3rd) and
+``sidebands`` (inner: the better of BPFI -+ shaft; ball: of 2xBSF -+ FTF; outer: of
+BPFO -+ FTF, which a fault fixed in the load zone does not need). The family score is the
+mean of the fundamental and harmonics, and for inner and ball also the sideband, capped
+at the fundamental's level (a sideband is the carrier's modulation; a "sideband" far
+above its carrier is another line): each is clipped at 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+HARMONICS = 3
+LINE_TOL = 0.006  # relative search half-width of a line: recordings drift (MFPT: -0.46 %)
+BALL_SLIP = 0.015  # ball and cage lines may fall this far (relative) below kinematics
+HARMONIC_TOL = 0.001  # relative: a harmonic lies at h f0 within this (at least one bin)
+SHARED_TOL = 0.0015  # relative: two lines this close are one line (at least 1.5 bins)
+SHAFT_LOBE = 1.5  # bins: a shaft line off the bin grid leaks into the bins beside it
+FAMILIES = {"outer": "bpfo", "inner": "bpfi", "ball": "2xbsf"}
+SIDE = {"outer": "ftf", "inner": "shaft", "ball": "ftf"}
+
+
+def local_db(f, s, k: int, hz: float, tol_bins: int) -> float:
+    """Level of bin ``k`` of ``s`` above the median of s over hz +- max(10 Hz, hz / 2)
+    less the bins within ``tol_bins`` of ``hz`` [dB] (0 where there is nothing to
+    compare with)."""
+    df = f[1] - f[0]
+    k0 = int(round(hz / df))
+    win = (np.abs(f - hz) <= max(10.0, 0.5 * hz)) & (np.abs(np.arange(len(s)) - k0) > tol_bins)
+    win[0] = False
+    if not win.any():
+        return 0.0
+    tiny = np.finfo(float).tiny
+    return float(20.0 * np.log10(max(float(s[k]), tiny) / max(float(np.median(s[win])), tiny)))
+
+
+def _search(f, s, lo_hz, hi_hz, nominal, shaft):
+    """Bins in [lo_hz, hi_hz] (at least one either side of ``nominal``) nearer
+    ``nominal`` than any shaft harmonic (or within one bin of it), and, where the
+    line is resolvable from the shaft harmonic, outside that harmonic's leakage."""
+    df = f[1] - f[0]
+    k0 = min(max(int(round(nominal / df)), 1), len(s) - 1)
+    lo = max(1, min(k0 - 1, int(np.floor(lo_hz / df))))
+    hi = min(len(s) - 1, max(k0 + 1, int(np.ceil(hi_hz / df))))
+    k = np.arange(lo, hi + 1)
+    fk = k * df
+    if not np.isfinite(shaft):  # the shaft line itself
+        return k
+    to_shaft = np.abs(fk - shaft * np.round(fk / shaft))
+    keep = (to_shaft >= np.abs(fk - nominal)) | (np.abs(fk - nominal) <= df)
+    if abs(nominal - shaft * round(nominal / shaft)) > SHAFT_LOBE * df:  # resolvable
+        keep &= to_shaft > SHAFT_LOBE * df  # nor the shaft line's leakage
+    return k[keep]
+
+
+def _peak(f, s, center, rel, shaft, low_rel=None):
+    """(dB, peak Hz, bin) of the largest bin near ``center`` (-low_rel .. +rel)."""
+    low_rel = rel if low_rel is None else low_rel
+    k = _search(f, s, center * (1 - low_rel), center * (1 + rel), center, shaft)
+    if k.size == 0:
+        return 0.0, float(center), None
+    j = int(k[int(np.argmax(s[k]))])
+    tol = max(1, int(np.ceil(max(rel, low_rel) * center / (f[1] - f[0]))))
+    return local_db(f, s, j, center, tol), float(f[j]), j
+
+
+def _comb_fundamental(f, s, nominal, low_rel, high_rel, shaft):
+    """Fundamental [Hz] near ``nominal`` whose first `HARMONICS` multiples (the
+    largest bin within `HARMONIC_TOL` or a bin of each) sum the most log-level."""
+    df = f[1] - f[0]
+    cands = _search(f, s, nominal * (1 - low_rel), nominal * (1 + high_rel), nominal, shaft)
+    if cands.size == 0:
+        return float(nominal)
+    tiny = np.finfo(float).tiny
+    logs = np.log(np.maximum(s, tiny))
+    best, best_score = float(nominal), -np.inf
+    for k in cands:
+        score = 0.0
+        for h in range(1, HARMONICS + 1):
+            c = int(round(h * k))
+            w = max(1, int(np.ceil(HARMONIC_TOL * h * k)))
+            if c + w >= len(s):
+                break
+            score += float(np.max(logs[max(c - w, 1) : c + w + 1]))
+        if score > best_score:
+            best, best_score = float(k * df), score
+    return best
+
+
+def measure(f, s, ff: dict, shaft: float) -> dict:
+    """The lines of each family in the SES (``f`` [Hz], magnitude ``s``) for fault
+    frequencies ``ff`` (`fault_frequencies(...).as_dict()`): name -> {"hz" (kinematic),
+    "db", "peak_hz", "family"}; harmonics are named "2xbpfo", ..., sidebands
+    "bpfi-shaft", "2xbsf+ftf", ...; also the cage (FTF), BSF and shaft lines."""
+    f, s = np.asarray(f), np.asarray(s)
+    top = f[-1] * 0.9
+    lines = {}
+
+    def put(name, family, hz, db, peak):
+        lines[name] = {"hz": round(hz, 3), "db": round(db, 2), "peak_hz": round(peak, 3)}
+        if family:
+            lines[name]["family"] = family
+
+    for family, name in FAMILIES.items():
+        ball = family == "ball"
+        low = LINE_TOL + (BALL_SLIP if ball else 0.0)
+        f0 = _comb_fundamental(f, s, ff[name], low, LINE_TOL, shaft)
+        ratio = f0 / ff[name]  # the measured line's offset from kinematics
+        for h in range(1, HARMONICS + 1):
+            if h * f0 < top:
+                db, peak, _ = _peak(f, s, h * f0, HARMONIC_TOL, shaft)
+                put(name if h == 1 else f"{h}x{name}", family, h * ff[name], db, peak)
+        side = ff[SIDE[family]] * (ratio if SIDE[family] == "ftf" else 1.0)
+        for sign, tag in ((-1, "-"), (1, "+")):
+            if f0 + side < top:
+                db, peak, _ = _peak(f, s, f0 + sign * side, HARMONIC_TOL, shaft)
+                put(f"{name}{tag}{SIDE[family]}", family, ff[name] + sign * ff[SIDE[family]],
+                    db, peak)  # fmt: skip
+    for name in ("ftf", "bsf"):
+        db, peak, _ = _peak(f, s, ff[name], LINE_TOL, shaft, low_rel=LINE_TOL + BALL_SLIP)
+        put(name, "ball" if name == "bsf" else None, ff[name], db, peak)
+    db, peak, _ = _peak(f, s, ff["shaft"], LINE_TOL, np.inf)
+    put("shaft", None, ff["shaft"], db, peak)
+    attribute_shared(lines, ff, float(f[1] - f[0]))
+    return lines
+
+
+def _family_comb(lines: dict, family: str, ff: dict, top: float) -> np.ndarray:
+    """Frequencies [Hz] that family ``family``'s measured series puts lines at."""
+    name = FAMILIES[family]
+    f0 = lines[name]["peak_hz"]
+    if family == "outer":
+        return f0 / 2 * np.arange(1, int(top / (f0 / 2)) + 1)
+    side = ff["shaft"] if family == "inner" else ff["ftf"] * f0 / ff[name]
+    h = np.arange(1, HARMONICS + 2)[:, None]
+    m = np.arange(-2, 3)[None, :] if family == "inner" else np.arange(-1, 2)[None, :]
+    out = (h * f0 + m * side).ravel()
+    if family == "ball":
+        out = np.concatenate([out, [f0 / 2]])  # BSF: a defect striking one race harder
+    return out[(out > 0) & (out < top)]
+
+
+def attribute_shared(lines: dict, ff: dict, df: float) -> None:
+    """Mark ``explained_by`` on each family line lying on a line of a family whose
+    fundamental is stronger (module notes); in place."""
+    fund = {fam: lines[name]["db"] for fam, name in FAMILIES.items()}
+    top = max(v["peak_hz"] for v in lines.values()) * 2
+    combs = {fam: _family_comb(lines, fam, ff, top) for fam in FAMILIES}
+    for line in lines.values():
+        fam = line.get("family")
+        if fam is None:
+            continue
+        g = line["peak_hz"]
+        tol = max(1.5 * df, SHARED_TOL * g)
+        for other in FAMILIES:
+            if other == fam or fund[other] <= fund[fam]:
+                continue
+            if np.any(np.abs(combs[other] - g) <= tol):
+                line["explained_by"] = other
+                break
+
+
+def _db(lines: dict, key: str) -> float:
+    line = lines.get(key)
+    if line is None or "explained_by" in line:
+        return 0.0
+    return max(line["db"], 0.0)
+
+
+def family_evidence(lines: dict) -> dict:
+    """Per family: ``fundamental``, ``harmonics`` and ``sidebands`` [dB >= 0]; a line
+    that another family explains counts 0."""
+    out = {}
+    for family, name in FAMILIES.items():
+        side = SIDE[family]
+        harm = [_db(lines, f"{h}x{name}") for h in range(2, HARMONICS + 1)]
+        out[family] = {
+            "fundamental": round(_db(lines, name), 2),
+            "harmonics": round(float(np.mean(harm)), 2),
+            "sidebands": round(max(_db(lines, f"{name}-{side}"), _db(lines, f"{name}+{side}")), 2),
+        }
+    return out
+
+
+def family_scores(lines: dict) -> dict:
+    """Family scores [dB] (module notes)."""
+    scores = {}
+    for family, name in FAMILIES.items():
+        vals = [_db(lines, name)] + [_db(lines, f"{h}x{name}") for h in range(2, HARMONICS + 1)]
+        if family != "outer":  # a sideband is the carrier's modulation: never above it
+            side = SIDE[family]
+            best = max(_db(lines, f"{name}-{side}"), _db(lines, f"{name}+{side}"))
+            vals.append(min(best, vals[0]))
+        scores[family] = round(float(np.mean(vals)), 2)
+    return scores

@@ -1,0 +1,105 @@
+"""Shaft speed from the vibration itself: a refinement near a stated speed, and a
+tacho-less estimate over a plausible range when a file states none.
+
+Both score a candidate speed by the comb of its shaft harmonics in the spectrum of the
+whole record (Hann window, interpolated between bins: the main lobe peaks at the line).
+The refinement (`estimate_shaft_speed`) sums the comb's power within +-0.5 % of the
+stated speed. The tacho-less search (`estimate_speed_range`) must also reject lines that
+are not shaft harmonics (resonances, the supply): there the spectrum is first whitened by
+its running median and taken in dB, clipped at 0, so one strong line cannot outweigh a
+comb, and the score is the comb's mean level.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._errors import ParameterError
+
+SPEED_HARMONICS = 30  # shaft harmonics of the tacho-less comb: rotor lines reach ~1 kHz
+WHITEN_REL = 0.01  # running-median width of the whitening, relative to the comb's reach
+RUNNER_UP_REL = 0.005  # a rival comb is one more than 0.5 % of the speed away
+#: CWRU motor (2 hp Reliance, 4 poles on 60 Hz): 3 hp load to synchronous speed [rpm]
+CWRU_SPEED_RANGE_RPM = (1720.0, 1800.0)
+
+
+def _positive(v, what: str) -> float:
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{what} must be a number, got {v!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ParameterError(f"{what} must be a positive finite number, got {v!r}")
+    return v
+
+
+def estimate_shaft_speed(
+    x, fs: float, nominal: float, rel_range: float = 0.005, harmonics: int = 10
+) -> float:
+    """Shaft speed [Hz] within +-rel_range of ``nominal``: the comb of its first
+    harmonics with the most power in the spectrum (interpolated between bins). Returns
+    ``nominal`` if no comb stands out (2x the median over the search range). The range
+    is narrow on purpose: recordings drift a little from their nominal speed, and a
+    wide search locks onto other machine lines."""
+    x = np.asarray(x, dtype=float)
+    power = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(x.size))) ** 2
+    df = fs / x.size
+    grid = nominal * (1 + np.linspace(-rel_range, rel_range, 201))
+    score = np.zeros(grid.size)
+    for h in range(1, harmonics + 1):
+        score += np.interp(h * grid, np.arange(power.size) * df, power)
+    best = int(np.argmax(score))
+    return float(grid[best]) if score[best] > 2 * np.median(score) else float(nominal)
+
+
+def estimate_speed_range(
+    x, fs: float, low_hz: float, high_hz: float, *, harmonics: int = SPEED_HARMONICS
+) -> tuple[float, dict]:
+    """Tacho-less shaft speed [Hz] in [low_hz, high_hz]: the comb of the first
+    ``harmonics`` shaft harmonics with the highest mean whitened level (module notes).
+
+    Returns:
+        (speed [Hz], info) with info ``method``, ``low_hz``, ``high_hz``, ``score_db``
+        (the best comb's mean level above the running median), ``runner_up_db`` (the
+        best comb more than `RUNNER_UP_REL` away) and ``confidence`` in [0, 1]: 1 -
+        runner_up / best (0: two combs as good, 1: no rival at all).
+    """
+    import scipy.ndimage
+
+    fs = _positive(fs, "fs (the sample rate)")
+    low_hz = _positive(low_hz, "speed range low")
+    high_hz = _positive(high_hz, "speed range high")
+    if not low_hz < high_hz:
+        raise ParameterError(f"speed range must have low < high, got {low_hz:g}, {high_hz:g}")
+    if high_hz >= fs / 2:
+        raise ParameterError(f"speed range {high_hz:g} Hz is above fs/2 = {fs / 2:g} Hz")
+    x = np.asarray(x, dtype=float)
+    power = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(x.size))) ** 2
+    df = fs / x.size
+    f = np.arange(power.size) * df
+    width = max(5, int(WHITEN_REL * high_hz * harmonics / df) | 1)
+    base = scipy.ndimage.median_filter(power, size=width, mode="nearest")
+    tiny = np.finfo(float).tiny
+    level = np.clip(10 * np.log10(np.maximum(power, tiny) / np.maximum(base, tiny)), 0, None)
+    h = np.arange(1, harmonics + 1)
+    step = df / (2 * harmonics)  # the top harmonic moves half a bin per step
+    grid = np.arange(low_hz, high_hz + step, step)
+    hf = h[None, :] * grid[:, None]
+    ok = hf < f[-1]
+    vals = np.where(ok, np.interp(hf, f, level), 0.0)
+    score = vals.sum(axis=1) / np.maximum(ok.sum(axis=1), 1)
+    best = int(np.argmax(score))
+    far = np.abs(grid - grid[best]) > RUNNER_UP_REL * grid[best]
+    runner = float(np.max(score[far])) if far.any() else 0.0
+    top = float(score[best])
+    info = {
+        "method": f"tacho-less comb of {harmonics} shaft harmonics (whitened spectrum)",
+        "low_hz": round(low_hz, 4),
+        "high_hz": round(high_hz, 4),
+        "score_db": round(top, 2),
+        "runner_up_db": round(runner, 2),
+        "confidence": round(max(0.0, 1.0 - runner / top), 3) if top > 0 else 0.0,
+    }
+    return float(grid[best]), info
