@@ -15,7 +15,15 @@ the loop:
 - every fault of every bearing on one flat fault axis, precomputed (`fault_arrays`);
 - each mesh at its constant load (`mesh_constants`);
 - everything that depends only on parameters (cage and spin rates, cos of the contact
-  angle, 1/sharpness, padded slip knots) computed here, not in the loop.
+  angle, 1/sharpness, padded slip knots) computed here, not in the loop;
+- the speed profile (`speed_terms`): every angle is the closed-form integral of the
+  speed, ``w t + k w0 D(t)`` with ``w`` the nominal rate, ``k = w / w0`` and ``D``
+  the profile's deviation (`deviation`, exactly zero at constant speed, so the
+  constant case is the constant-speed model bit for bit). The rotations are
+  perturbations about the nominal rotation, so a speed that changes adds the
+  d'Alembert torque ``-J r alpha(t)`` on each rotating inertia (``r`` its nominal
+  rotation per reference-shaft radian), and a spring to ground on a rotation (the
+  UNSW motor's speed control) holds it to the profile.
 
 The element laws stay where they are written and tested (``_contact.py``,
 ``_faults.py``, ``_slip.py``, ``_mesh.py``); this module only arranges their inputs.
@@ -35,7 +43,8 @@ from .._physics.faults import FaultArrays, fault_arrays, fault_loss
 from .._physics.kinematics import cage_ratio, spin_ratio
 from .._physics.mesh import MeshConstants, mesh_constants, mesh_force_at
 from .._physics.slip import SlipPattern, padded_knots, slip_from_padded
-from .rig import Rig, assemble, dof_index
+from .._physics.speed import SpeedTerms, deviation, factor_and_rate, speed_terms
+from .rig import Rig, assemble, dof_index, dof_table
 
 
 class BearingStack(eqx.Module):
@@ -47,6 +56,9 @@ class BearingStack(eqx.Module):
     w_cage: Float[Array, " B"]  # cage, shaft and spin angular rates [rad/s]
     w_shaft: Float[Array, " B"]
     w_spin: Float[Array, " B"]
+    k_cage: Float[Array, " B"]  # the same rates per rad/s of the reference shaft [-]
+    k_shaft: Float[Array, " B"]
+    k_spin: Float[Array, " B"]
     cage0: Float[Array, ""]
     cos_alpha: Float[Array, "B 1"]
     clearance: Float[Array, "B 1"]
@@ -77,9 +89,12 @@ class Model(eqx.Module):
     bearings: BearingStack
     meshes: tuple[MeshConstants, ...]
     mesh_rate: Float[Array, ""]  # nominal pinion angular rate [rad/s]
+    speed: SpeedTerms  # the speed profile (`speed_terms`)
+    inertia: Float[Array, " n"] | None  # -J r of each rotation [kg m^2] (None: none)
     excitation: Excitation | None
     k_contact: Float[Array, " g"]  # linearised contact stiffnesses (equilibrium's start)
     contact_dofs: frozenset = eqx.field(static=True)  # DOFs that some contact touches
+    rotating: frozenset = eqx.field(static=True, default=frozenset())  # DOFs with inertia
 
     @property
     def n(self) -> int:
@@ -89,6 +104,25 @@ class Model(eqx.Module):
     def n_blocks(self) -> int:
         return self.bearings.w_cage.shape[0]
 
+    def angle_deviation(self, t):
+        """w0 D(t) [rad]: how far the reference shaft has turned beyond w0 t (0 at
+        constant speed)."""
+        return self.mesh_rate * deviation(self.speed, t)
+
+    def angles(self, t) -> dict:
+        """The angles the contacts use at time ``t`` [rad]: reference shaft (the
+        nominal pinion), each block's cage, inner race and ball spin, and the ball
+        positions without slip (cage + nominal spacing), shape (B, N)."""
+        b, d = self.bearings, self.angle_deviation(t)
+        cage = b.w_cage * t + b.k_cage * d + b.cage0
+        return {
+            "shaft": self.mesh_rate * t + d,
+            "cage": cage,
+            "inner": b.w_shaft * t + b.k_shaft * d,
+            "spin": b.w_spin * t + b.k_spin * d,
+            "balls": b.base + cage[:, None],
+        }
+
     def contact_forces(self, t, q, v, faults: bool = True):
         """Contact forces g: each bearing's (f_x..., f_y...) on its outer race, then each
         mesh's line-of-action force [N]. ``faults=False`` (static) leaves every bearing
@@ -96,17 +130,21 @@ class Model(eqx.Module):
         b, nb = self.bearings, self.n_blocks
         rel = self.incidence @ q
         dx, dy = rel[:nb], rel[nb : 2 * nb]
-        cage = b.w_cage * t + b.cage0
+        d = self.angle_deviation(t)  # every angle: nominal rate x t + ratio x d
+        cage = b.w_cage * t + b.k_cage * d + b.cage0
         slip = jax.vmap(slip_from_padded)(b.slip_knots, b.slip_scale, cage)
         cos_phi, sin_phi = rotate_balls(b.cos_base, b.sin_base, cage, slip)
         loss = 0.0
         if faults and b.faults is not None:
             phi = b.base + cage[:, None] + slip
             if b.fault_block == tuple(range(nb)):  # one fault slot per block: no gather
-                loss = fault_loss(b.faults, phi, b.w_shaft * t, b.w_spin * t)
+                inner, spin = b.w_shaft * t + b.k_shaft * d, b.w_spin * t + b.k_spin * d
+                loss = fault_loss(b.faults, phi, inner, spin)
             else:
                 fb = np.asarray(b.fault_block, dtype=int)
-                per_fault = fault_loss(b.faults, phi[fb], b.w_shaft[fb] * t, b.w_spin[fb] * t)
+                inner = b.w_shaft[fb] * t + b.k_shaft[fb] * d
+                spin = b.w_spin[fb] * t + b.k_spin[fb] * d
+                per_fault = fault_loss(b.faults, phi[fb], inner, spin)
                 loss = jax.ops.segment_sum(per_fault, fb, num_segments=nb)
         fx, fy = ball_forces(
             dx[:, None],
@@ -125,7 +163,7 @@ class Model(eqx.Module):
             fx, fy = fx - fe[:, 0], fy - fe[:, 1]
         g = [fx, fy]
         if self.meshes:
-            angle = self.mesh_rate * t
+            angle = self.mesh_rate * t + d
             fm = []
             rel_v = self.incidence[2 * nb :] @ v
             for i, mc in enumerate(self.meshes):
@@ -137,10 +175,16 @@ class Model(eqx.Module):
         """Forces of every contact (bearings, meshes, excitation) on every DOF, -G^T g."""
         return -(self.contact_forces(t, q, v, faults) @ self.incidence)
 
+    def inertial_forces(self, t):
+        """d'Alembert torques -J r alpha(t) of the rotations [N m] (0 at constant speed)."""
+        return self.inertia * (self.mesh_rate * factor_and_rate(self.speed, t)[1])
+
     def forces(self, t, q, v, faults: bool = True):
-        """Total force on every DOF [N or N m]: f_static - K q - C v - G^T g."""
+        """Total force on every DOF [N or N m]: f_static - K q - C v - G^T g (and the
+        d'Alembert torques of a changing speed)."""
         g = self.contact_forces(t, q, v, faults)
-        return self.f_static + self.neg_k @ q + self.neg_c @ v - g @ self.incidence
+        f = self.f_static + self.neg_k @ q + self.neg_c @ v - g @ self.incidence
+        return f if self.inertia is None else f + self.inertial_forces(t)
 
     def accel(self, t, q, v):
         """Accelerations M^-1 f [m/s^2 or rad/s^2]."""
@@ -151,6 +195,8 @@ class Model(eqx.Module):
         touches are computed from their springs alone."""
         if self.contact_dofs.isdisjoint(np.asarray(sel).tolist()):
             f = self.f_static[sel] + self.neg_k[sel] @ q + self.neg_c[sel] @ v
+            if self.inertia is not None and self.rotating.intersection(np.asarray(sel).tolist()):
+                f = f + self.inertial_forces(t)[sel]
             return f * self.inv_mass[sel]
         return self.accel(t, q, v)[sel]
 
@@ -186,7 +232,8 @@ def _stack_bearings(rig: Rig, slips: dict[str, SlipPattern]) -> BearingStack:
     def col(f):
         return jnp.stack([jnp.asarray(f(b), dtype=float) for b in blocks])
 
-    ws = w0 * col(lambda b: b.speed_ratio)
+    ratio = col(lambda b: b.speed_ratio)
+    ws = w0 * ratio
     cos_a = col(lambda b: jnp.cos(b.geometry.contact_angle))
     factor = col(lambda b: b.geometry.rows * b.geometry.kb) * cos_a
     exps = {b.geometry.exponent for b in blocks}
@@ -221,6 +268,9 @@ def _stack_bearings(rig: Rig, slips: dict[str, SlipPattern]) -> BearingStack:
         w_cage=col(lambda b: cage_ratio(b.geometry)) * ws,
         w_shaft=ws,
         w_spin=col(lambda b: spin_ratio(b.geometry)) * ws,
+        k_cage=col(lambda b: cage_ratio(b.geometry)) * ratio,
+        k_shaft=ratio,
+        k_spin=col(lambda b: spin_ratio(b.geometry)) * ratio,
         cage0=rig.operating.cage_angle0,
         cos_alpha=cos_a[:, None],
         clearance=col(lambda b: b.geometry.clearance)[:, None],
@@ -235,13 +285,57 @@ def _stack_bearings(rig: Rig, slips: dict[str, SlipPattern]) -> BearingStack:
     )
 
 
+def nominal_rotation(rig: Rig) -> np.ndarray:
+    """Nominal rotation of every DOF per radian of the reference shaft [-]: 1 on the
+    rotations (unit rad) joined to the reference by shafts, rb1/rb2 past each mesh (its
+    deflection rb1 th1 - rb2 th2 is then zero), 0 on translations. A rotation joined to
+    no mesh turns with the reference shaft."""
+    table, index = dof_table(rig), dof_index(rig)
+    rad = {d.name for d in table if d.unit == "rad"}
+    edges = {name: [] for name in rad}
+    for s in rig.links.values():
+        if s.a in rad and s.b in rad:
+            edges[s.a].append((s.b, 1.0))
+            edges[s.b].append((s.a, 1.0))
+    for m in rig.meshes.values():
+        rb1, rb2 = m.base_radii
+        edges[m.pinion_rot].append((m.gear_rot, rb1 / rb2))
+        edges[m.gear_rot].append((m.pinion_rot, rb2 / rb1))
+    ratio: dict[str, float] = {}
+    seeds = [m.pinion_rot for m in rig.meshes.values()] + sorted(rad)
+    for seed in seeds:
+        if seed in ratio:
+            continue
+        ratio[seed], todo = 1.0, [seed]
+        while todo:
+            a = todo.pop()
+            for b, k in edges[a]:
+                if b not in ratio:
+                    ratio[b] = ratio[a] * k
+                    todo.append(b)
+    out = np.zeros(len(table))
+    for name, r in ratio.items():
+        out[index[name]] = r
+    return out
+
+
 def build_model(
-    rig: Rig, slips: dict[str, SlipPattern], excitation: Excitation | None = None
+    rig: Rig,
+    slips: dict[str, SlipPattern],
+    excitation: Excitation | None = None,
+    *,
+    t_start=0.0,
 ) -> Model:
     """The `Model` of ``rig`` with slip patterns ``slips`` (`draw_slips`) and the random
-    bearing excitation ``excitation`` (or None). Pure: call it inside jit/vmap."""
+    bearing excitation ``excitation`` (or None). Pure: call it inside jit/vmap.
+
+    Args:
+        t_start: model time [s] of the speed profile's record time 0 (the settling
+            time of a run; 0 by default).
+    """
     lin, index = assemble(rig), dof_index(rig)
     inc = _incidence(rig, index)
+    rotating = nominal_rotation(rig)
     load = jnp.abs(rig.operating.load_torque)
     meshes = tuple(mesh_constants(m, load / m.base_radii[1]) for m in rig.meshes.values())
     # linearised contacts for the equilibrium's first guess: about n/2 balls loaded,
@@ -259,6 +353,9 @@ def build_model(
         bearings=_stack_bearings(rig, slips),
         meshes=meshes,
         mesh_rate=2.0 * jnp.pi * rig.operating.shaft_hz,
+        speed=speed_terms(rig.operating.speed, t_start),
+        inertia=None if not rotating.any() else jnp.asarray(-rotating, lin.mass.dtype) * lin.mass,
+        rotating=frozenset(np.flatnonzero(rotating).tolist()),
         excitation=excitation,
         k_contact=jnp.stack([jnp.asarray(k, dtype=float) for k in kl + kl + km]),
     )

@@ -18,6 +18,7 @@ from .._errors import ParameterError
 from .._physics.faults import validate_fault
 from .._physics.geometry import check_value, validate_geometry
 from .._physics.mesh import GearMesh
+from .._physics.speed import SpeedProfile, constant_profile, validate_profile
 from .components import Dof, PedestalBlock, PointMass, Spring
 
 
@@ -36,13 +37,16 @@ class Operating(eqx.Module):
     """Operating point.
 
     Attributes:
-        shaft_hz: reference shaft speed [Hz].
+        shaft_hz: reference shaft speed [Hz]; with a varying ``speed`` profile, the
+            speed its factors multiply (the speed at its first knot).
         gravity: gravitational acceleration along -y [m/s^2].
         cage_angle0: cage angle phi_0 at t = 0 [rad] (eq 4).
         load_torque: torque of the load on the output shaft [N m] (gear rigs).
         force_psd: one-sided PSD of the broadband random force at each bearing
             [N^2/Hz] (`jaxgear._excitation`; [A], off by default).
         force_band: its bandwidth [Hz] (static; 0, the default, removes it).
+        speed: the speed over time as a multiple of shaft_hz (`SpeedProfile`;
+            constant by default). Last field, so that TOML keeps ``[operating]`` whole.
     """
 
     shaft_hz: Float[Array, ""] = eqx.field(converter=_arr)
@@ -51,6 +55,7 @@ class Operating(eqx.Module):
     load_torque: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
     force_psd: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
     force_band: float = eqx.field(static=True, default=0.0)
+    speed: SpeedProfile = eqx.field(default_factory=constant_profile)
 
 
 class Rig(eqx.Module):
@@ -145,6 +150,7 @@ def validate_rig(rig: Rig) -> None:
     if rig.sensor not in names:
         raise ParameterError(f"sensor {rig.sensor!r} is not a DOF of rig {rig.name!r}")
     check_value("operating.shaft_hz", rig.operating.shaft_hz, positive=True)
+    validate_profile(rig.operating.speed)
     if rig.meshes:  # unloaded, the gears' relative rotation is indeterminate
         check_value("operating.load_torque (a geared rig needs a load)",
                     jnp.abs(rig.operating.load_torque), positive=True)
@@ -182,3 +188,10 @@ def sensor_block(rig: Rig) -> str:
     if name not in rig.blocks:
         raise ParameterError(f"sensor {rig.sensor!r} is not on a bearing block")
     return name
+
+
+def with_speed(rig: Rig, shaft_hz, profile: SpeedProfile) -> Rig:
+    """A copy of ``rig`` at reference speed ``shaft_hz`` [Hz] with speed ``profile``
+    (the pair the profile constructors return: ``with_speed(rig, *ramp(5, 15, 2))``)."""
+    op = eqx.tree_at(lambda o: (o.shaft_hz, o.speed), rig.operating, (_arr(shaft_hz), profile))
+    return eqx.tree_at(lambda r: r.operating, rig, op)

@@ -28,6 +28,7 @@ from .simulate import (
     cast_rig,
     check_precision,
     make_plan,
+    tacho_channel,
     trajectory,
 )
 
@@ -158,9 +159,16 @@ def simulate_batch(
         "sensor": first.sensor,
         "precision": precision,
     }
+    tach = [
+        tacho_channel(jax.tree.map(lambda x, i=i: x[i], stacked), plan.n_out, fs,
+                      plan.n_settle * dt_used)
+        for i in range(n)
+    ]
     return Signal(
         accel=acc[:, :, 0],
         fs=float(fs),
         channels={c: acc[:, :, i] for i, c in enumerate(chans)},
         meta=meta,
+        shaft_angle=np.stack([a for a, _ in tach]),
+        tacho=tuple(p for _, p in tach),
     )

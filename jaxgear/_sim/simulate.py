@@ -24,6 +24,7 @@ from .._model.compiled import Model, build_model
 from .._model.rig import Rig, dof_index, validate_rig
 from .._physics.excitation import draw_excitation
 from .._physics.slip import SlipPattern, draw_slip
+from .._physics.speed import shaft_angle, tacho_times
 from .solver import RK4
 
 #: Default integration step [s], from the UNSW convergence study (docs/convergence_unsw.json:
@@ -217,7 +218,8 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
         plan.dt * (plan.n_steps + 1),
         len(rig.blocks),
     )
-    model = build_model(rig, slips, exc)
+    # the speed profile's record time 0 is the first output sample, after settling
+    model = build_model(rig, slips, exc, t_start=plan.n_settle * jnp.asarray(dt))
     q0, eq_ok = equilibrium(model)
     dt = jnp.asarray(dt, dtype=q0.dtype)
 
@@ -283,17 +285,37 @@ class Signal(eqx.Module):
         fs: sample rate [Hz].
         channels: acceleration of every requested DOF [m/s^2], by DOF name.
         meta: parameters, fault, seeds and solver settings (JSON-serialisable).
+        shaft_angle: the reference shaft's angle at each sample [rad] (zero at the
+            start of settling; the angle the inner race and its faults turn through),
+            shape (n,) (batches: (batch, n)).
+        tacho: once-per-revolution tacho pulse times [s] on the `t` axis (where
+            shaft_angle is a multiple of 2 pi); batches: a tuple, one per member.
     """
 
     accel: np.ndarray
     fs: float
     channels: dict
     meta: dict
+    shaft_angle: np.ndarray | None = None
+    tacho: np.ndarray | tuple | None = None
 
     @property
     def t(self) -> np.ndarray:
         """Sample times [s], from the end of the settling time."""
         return np.arange(self.accel.shape[0]) / self.fs
+
+
+def tacho_channel(rig: Rig, n_out: int, fs: float, t_start: float):
+    """(shaft angle [rad] at each of ``n_out`` samples, tacho pulse times [s]) of a
+    record that starts at model time ``t_start`` [s], from the closed-form integral
+    of the rig's speed profile (float64, whatever the run's precision)."""
+    with jax.enable_x64(True):
+        p = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), rig.operating.speed)
+        hz = float(rig.operating.shaft_hz)
+        t = t_start + np.arange(n_out) / fs
+        theta = np.asarray(shaft_angle(hz, p, t, t_start), dtype=np.float64)
+        pulses = tacho_times(hz, p, t_start, t_start + n_out / fs, t_start)
+    return theta, np.asarray(pulses, dtype=np.float64)
 
 
 def simulate(
@@ -369,11 +391,14 @@ def simulate(
         "sensor": rig.sensor,
         "precision": precision,
     }
+    theta, pulses = tacho_channel(rig, plan.n_out, fs, plan.n_settle * dt_used)
     return Signal(
         accel=acc[:, 0],
         fs=float(fs),
         channels={c: acc[:, i] for i, c in enumerate(chans)},
         meta=meta,
+        shaft_angle=theta,
+        tacho=pulses,
     )
 
 

@@ -23,6 +23,12 @@ def add_parser(sub) -> None:
         choices=["float64", "float32"],
         help="float precision of the solve (float64, validated; float32 is faster)",
     )
+    s.add_argument(
+        "--speed-profile",
+        default=None,
+        metavar="SPEC",
+        help=SPEED_HELP,
+    )
     s.add_argument("--out", default="jaxgear_signal.npz", help="output .npz (jaxgear_signal.npz)")
     s.add_argument(
         "--plot", default=None, help="figure path (default: --out with .png); 'none' for no figure"
@@ -30,6 +36,13 @@ def add_parser(sub) -> None:
     s.set_defaults(handler=run)
 
 
+SPEED_HELP = (
+    "shaft speed over the record (replaces --shaft-hz; times s, speeds Hz): "
+    "constant:HZ | ramp:F0:F1[:T[:START]] (T: the duration) | "
+    "updown:F0:F1[:T_UP[:T_DOWN[:HOLD]]] | sine:MEAN:DEPTH:HZ[:PHASE] (MEAN (1 + DEPTH "
+    "sin(2 pi HZ t + PHASE))) | table:FILE.csv (rows 'time_s, speed_hz', linear between, "
+    "held outside). The .npz then carries the shaft angle and tacho pulses as always"
+)
 MAX_SAMPLES = 10**8  # output samples of one simulate run (0.75 GiB of float64)
 RATE_FRACTION_FS = 0.15  # fault and mesh lines below 0.15 fs: 3 harmonics under 0.45 fs
 STEPS_PER_PERIOD = 50  # integration steps per period of the fastest fault or mesh line
@@ -37,12 +50,17 @@ STEPS_PER_PERIOD = 50  # integration steps per period of the fastest fault or me
 
 def _check_rates(rig, fs: float, dt: float) -> None:
     """The fastest characteristic line (BPFO, BPFI, 2xBSF of every bearing; the mesh
-    frequency) must lie well below the output Nyquist and the integration rate."""
+    frequency) at the profile's highest speed must lie well below the output Nyquist
+    and the integration rate."""
+    import numpy as np
+
     import jaxgear as jg
 
     from ..diagnostics._loaders import check_number
 
     shaft = check_number(float(rig.operating.shaft_hz), "shaft speed operating.shaft_hz")
+    p = rig.operating.speed
+    shaft *= float(np.max(np.asarray(p.factors))) + abs(float(p.sine_depth))
     lines = []
     for name, b in rig.blocks.items():
         ff = jg.fault_frequencies(b.geometry, shaft * float(b.speed_ratio)).as_dict()
@@ -89,6 +107,13 @@ def run(a) -> None:
     if plot.lower() != "none":
         check_output(plot, "--plot", figure=True)
     rig, block = build_rig(a)
+    if a.speed_profile is not None:
+        if a.shaft_hz is not None:
+            raise jg.ParameterError("give --shaft-hz or --speed-profile, not both")
+        from .._model.rig import with_speed
+        from .._physics.speed import parse_speed
+
+        rig = with_speed(rig, *parse_speed(a.speed_profile, a.duration))
     kw = {} if a.dt is None else {"dt": a.dt}
     _, dt_used = make_plan(a.duration, a.fs, channels=(rig.sensor,), **kw)  # bad sizes fail here
     validate_rig(rig)  # every parameter's range, before the announcement below
@@ -119,15 +144,29 @@ def run(a) -> None:
     freqs = jg.fault_frequencies(geometry, speed)
     meta = {
         **sig.meta,
+        "speed_profile": a.speed_profile or f"constant:{float(rig.operating.shaft_hz):g}",
         "jaxgear_version": jg.__version__,
         "fault": {"type": a.fault, "block": block, **to_dict(rig.blocks[block].fault)},
-        "fault_frequencies_hz": freqs.as_dict(),
+        "fault_frequencies_hz": freqs.as_dict(),  # at operating.shaft_hz
+        # per revolution of the reference shaft (shaft_angle): right at any speed
+        "fault_orders": jg.fault_frequencies(
+            geometry, float(rig.blocks[block].speed_ratio)
+        ).as_dict(),
         "params": to_dict(rig),
     }
     # under temporary names, renamed when both are written: a failure leaves neither
     with AtomicOutputs() as outputs:
         with open(outputs.temp(a.out), "wb") as fh:
-            np.savez(fh, accel=sig.accel, fs=np.float64(sig.fs), meta=json.dumps(meta))
+            np.savez(
+                fh,
+                accel=sig.accel,
+                fs=np.float64(sig.fs),
+                meta=json.dumps(meta),
+                shaft_angle=sig.shaft_angle,  # [rad] at each sample
+                tacho_times=sig.tacho,  # once-per-rev pulse times [s]
+                # a TTL-like tacho channel: 1 over the first half of each revolution
+                tacho=(np.mod(sig.shaft_angle, 2 * np.pi) < np.pi).astype(np.float64),
+            )
         if plot.lower() != "none":
             fr = float(resonance_hz(rig.blocks[block]))
             band = (max(0.6 * fr, 1.0), min(1.4 * fr, 0.45 * a.fs))
@@ -137,7 +176,8 @@ def run(a) -> None:
                 freqs,
                 band,
                 outputs.temp(plot),
-                title=f"{rig.name}: {a.fault} fault, shaft {speed:.2f} Hz",
+                title=f"{rig.name}: {a.fault} fault, shaft "
+                + (f"{speed:.2f} Hz" if a.speed_profile is None else a.speed_profile),
                 fmt=os.path.splitext(plot)[1].lower().lstrip("."),
             )
     say(f"jaxgear: wrote {a.out} ({sig.accel.size} samples)")

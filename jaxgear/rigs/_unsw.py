@@ -72,7 +72,9 @@ def unsw_rig() -> Rig:
     for i in (1, 2):
         masses[f"casing_{i}"] = PointMass(Dof(f"casing_{i}", "m", f"casing mode {i}", True), 10.0)
     links = {f"torsion_{a}_{b}": Spring(a, b, k, c) for a, b, k, c in SHAFTS}
-    # motor speed control: the motor's rotation is held to its nominal by its torque curve
+    # motor speed control: the motor's rotation is held to its nominal by its torque
+    # curve; the DOFs are perturbations about the nominal rotation (the integral of the
+    # speed profile), so this spring holds the motor to the profile at any speed [A]
     links["motor_control"] = Spring("motor", None, 500.0, 20.0)
     for body, sides in (("pinion", ("in_a", "in_b")), ("gear", ("out_a", "out_b"))):
         for side in sides:
@@ -124,6 +126,11 @@ def _provenance() -> dict[str, str]:
         "operating.cage_angle0": "[A]",
         "operating.force_psd": "[A] broadband bearing excitation, off by default",
         "operating.force_band": "[A] its bandwidth; 0 = off (default)",
+        "operating.speed.times": "[A] constant speed by default (knot times, s)",
+        "operating.speed.factors": "[A] constant speed by default (speed / shaft_hz = 1)",
+        "operating.speed.sine_depth": "[A] no speed fluctuation by default",
+        "operating.speed.sine_hz": "[A] no speed fluctuation by default",
+        "operating.speed.sine_phase": "[A] no speed fluctuation by default",
     }
     for name in ("in_a", "in_b", "out_a", "out_b"):
         b = f"blocks.{name}"
