@@ -273,28 +273,34 @@ def build_training_set(spec: str, cache: pathlib.Path, chunk: int | None, progre
 
 
 def simulated_features(store: pathlib.Path, piece_s: float, seed: int = 0):
-    """Feature rows and labels of every solved sample of ``store`` (pieces of
-    ``piece_s`` seconds, a random sensor gain each)."""
+    """Feature rows of every solved sample of ``store``: each stored channel
+    (``de.res_y``, ``fe.res_y``) is one view, labelled with the fault of its own
+    bearing and analysed with that bearing's geometry; pieces of ``piece_s`` seconds,
+    a random sensor gain each. Returns (rows, labels, sample index of each row, view
+    (bearing) of each row, number of failed samples)."""
     import jaxgear as jg
 
     ds = jg.open_dataset(store)
-    geometry = jg.bearing(END_BEARING["de"][0])  # the dataset's sensor bearing (spec: DE)
-    sig = ds["signals"].values[:, 0, :]
     ok = ds["ok"].values
-    labels = ds["fault_kind_name"].sel(bearing="de").values
     speed = ds["shaft_hz"].values
     fs = float(ds.attrs["fs"])
     assert fs == FS, fs
     rng = np.random.default_rng(seed)
     n = int(round(piece_s * fs))
-    rows, y, group = [], [], []
-    for i in np.flatnonzero(ok):
-        for p in pieces(np.asarray(sig[i], dtype=float), n):
-            gain = math.exp(rng.uniform(*np.log(GAIN_RANGE)))
-            rows.append(features(gain * p, fs, geometry, float(speed[i])))
-            y.append(str(labels[i]))
-            group.append(int(i))
-    return rows, np.array(y), np.array(group), int(np.sum(~ok))
+    rows, y, group, view = [], [], [], []
+    for c, channel in enumerate(ds["channel"].values):
+        block = str(channel).split(".")[0]
+        geometry = jg.bearing(END_BEARING[block][0])
+        labels = ds["fault_kind_name"].sel(bearing=block).values
+        sig = ds["signals"].values[:, c, :]
+        for i in np.flatnonzero(ok):
+            for p in pieces(np.asarray(sig[i], dtype=float), n):
+                gain = math.exp(rng.uniform(*np.log(GAIN_RANGE)))
+                rows.append(features(gain * p, fs, geometry, float(speed[i])))
+                y.append(str(labels[i]))
+                group.append(int(i))
+                view.append(block)
+    return rows, np.array(y), np.array(group), np.array(view), int(np.sum(~ok))
 
 
 # ----------------------------------------------------------------------- classifiers
@@ -381,16 +387,21 @@ def train(rows, y, group, *, classifier: str = "auto", sets=FEATURE_SETS, seed: 
 # ------------------------------------------------------------------------------ main
 
 
-def evaluate(model, names, measured) -> tuple[dict, list]:
-    """Predict every measured piece with the frozen ``model``: the report and the
-    per-record rows."""
+def measured_features(measured) -> list[list[dict]]:
+    """Feature rows of every piece of every measured record (`measured_pieces`)."""
     import jaxgear as jg
 
+    return [
+        [features(p, FS, jg.bearing(geo), shaft) for p in ps] for _, _, ps, geo, shaft in measured
+    ]
+
+
+def evaluate(model, names, measured, rows) -> tuple[dict, list]:
+    """Predict every measured piece with the frozen ``model`` (``rows``: their
+    `measured_features`): the report and the per-record rows."""
     y, pred, per_record = [], [], []
-    for fname, info, ps, geo, shaft in measured:
-        g = jg.bearing(geo)
-        rows = [features(p, FS, g, shaft) for p in ps]
-        p = model.predict(feature_matrix(rows, names))
+    for (fname, info, ps, geo, _), r in zip(measured, rows):
+        p = model.predict(feature_matrix(r, names))
         y += [info["label"]] * len(ps)
         pred += list(p)
         counts = {c: int(np.sum(p == c)) for c in CLASSES}
@@ -432,7 +443,7 @@ def main(argv=None) -> dict:
     spec = training_spec(a.rig, a.samples, a.sim_duration or a.piece_s, a.dt)
     store, build_s, reused = build_training_set(spec, a.cache, a.chunk, not a.no_progress)
     t1 = time.perf_counter()
-    rows, y, group, failed = simulated_features(store, a.piece_s)
+    rows, y, group, _, failed = simulated_features(store, a.piece_s)
     model, names, chosen, val = train(rows, y, group, classifier=a.classifier)
     t2 = time.perf_counter()
 
@@ -444,17 +455,17 @@ def main(argv=None) -> dict:
     measured = measured_pieces(a.records, a.piece_s)
     if not measured:
         raise SystemExit(f"no CWRU .mat records in {a.records}")
-    result, per_record = evaluate(model, names, measured)
+    mrows = measured_features(measured)
+    result, per_record = evaluate(model, names, measured, mrows)
     train_rows = {r.tobytes() for r in feature_matrix(rows, names)}
-    for fname, _, ps, geo, shaft in measured[:: max(1, len(measured) // 4)]:
-        row = feature_matrix([features(ps[0], FS, jg.bearing(geo), shaft)], names)[0]
-        assert row.tobytes() not in train_rows, f"{fname} is in the training set"
+    for (fname, *_), r in zip(measured, mrows):
+        assert not {x.tobytes() for x in feature_matrix(r, names)} & train_rows, fname
     others = {}
     if a.classifier == "auto":  # information only: each candidate's measured accuracy
         for name in val:
             if name != chosen:
                 m, _, _, _ = train(rows, y, group, classifier=name)
-                others[name] = evaluate(m, names, measured)[0]
+                others[name] = evaluate(m, names, measured, mrows)[0]
     assert frozen == (
         chosen,
         tuple(names),
