@@ -93,6 +93,13 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--no-excitation", action="store_true", help="no random bearing force (seed model only)"
     )
+    p.add_argument(
+        "--modes",
+        type=int,
+        default=0,
+        help="add up to N structural modes to the sensor path, started at the peaks of the "
+        "measured PSD the model lacks, and fit them too (0: the seed's one resonance)",
+    )
     p.add_argument("--checkpoint", help="save the fit's state here (.npz) every 5 steps")
     p.add_argument("--resume", action="store_true", help="continue from --checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -165,7 +172,7 @@ def _run(a) -> None:
     from jaxgear import ParameterError, get_path, make_plan
     from jaxgear.cli import say
 
-    from . import calibrate_excitation, fit, make_target, param_space, with_excitation
+    from . import add_modes, calibrate_excitation, fit, make_target, param_space, with_excitation
 
     _check_options(a)
     faults = _parse_faults(a)
@@ -220,6 +227,15 @@ def _run(a) -> None:
             rig = with_excitation(rig, band=0.45 * rec.fs)
             say("jaxgear: calibrating the broadband excitation level (one simulation)")
             rigs[k] = calibrate_excitation(rig, target, duration=a.duration, seed=a.seed)
+    if a.modes:
+        say(f"jaxgear: picking up to {a.modes} sensor mode(s) from the measured PSD")
+        picked = add_modes(rigs[0], targets[0], a.modes, duration=a.duration, seed=a.seed)
+        block = rigs[0].sensor.split(".")[0]
+        modes = picked.blocks[block].modes
+        rigs = [jg.with_modes(r, block, modes) for r in rigs]  # one structure, shared
+        say("jaxgear: sensor modes at " + (", ".join(
+            f"{float(m.freq_hz):.0f} Hz (zeta {float(m.zeta):.3f})" for m in modes.values()
+        ) or "none: no peak stands out"))  # fmt: skip
     several = len(rigs) > 1
     if a.fit_fault_width:
         block = rigs[0].sensor.split(".")[0]
@@ -399,6 +415,8 @@ def _check_options(a) -> None:
         raise ParameterError(f"--seeds must be >= 1, got {a.seeds}")
     if a.restarts < 0:
         raise ParameterError(f"--restarts must be >= 0, got {a.restarts}")
+    if a.modes < 0:
+        raise ParameterError(f"--modes must be >= 0, got {a.modes}")
     if not (math.isfinite(a.lr) and a.lr > 0):
         raise ParameterError(f"--lr must be a finite number > 0, got {a.lr:g}")
     if not (a.prior_std > 0):  # inf: no prior; nan, 0 and negatives fail

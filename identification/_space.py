@@ -25,6 +25,8 @@ from jaxgear import UNITS, ParameterError, Rig, fittable_paths, get_path, path_g
 
 #: Default search box: a factor of 100 either side of the starting value.
 DEFAULT_RANGE = 100.0
+#: Largest damping ratio of a fitted sensor mode (a resonance, not a plateau).
+ZETA_CAP = 0.5
 
 
 def split_record(path: str) -> tuple[str, int | None]:
@@ -129,10 +131,13 @@ def _positive_scalar(rig: Rig, path: str, what: str = "") -> float:
 
 
 def _upper_cap(rig: Rig, path: str) -> float:
-    """Physical ceiling of a parameter: a fault slot stays narrower than half a ball."""
+    """Physical ceiling of a parameter: a fault slot stays narrower than half a ball; a
+    sensor mode stays a resonance (damping ratio at most `ZETA_CAP`)."""
     parts = path.split(".")
     if len(parts) == 4 and parts[0] == "blocks" and parts[2] == "fault" and parts[3] == "width":
         return 0.5 * float(np.asarray(rig.blocks[parts[1]].geometry.d_ball))
+    if len(parts) == 5 and parts[2] == "modes" and parts[4] == "zeta":
+        return ZETA_CAP
     return np.inf
 
 

@@ -28,6 +28,7 @@ from ._params import path_getter as path_getter
 from ._params import set_path as set_path
 from ._params import to_toml as to_toml
 from ._params import with_fault as with_fault
+from ._params import with_modes as with_modes
 from ._physics.contact import bearing_force as bearing_force
 from ._physics.contact import contact_loads as contact_loads
 from ._physics.contact import smooth_positive as smooth_positive
@@ -49,6 +50,7 @@ from ._physics.geometry import custom_bearing as custom_bearing
 from ._physics.geometry import hertz_kb as hertz_kb
 from ._physics.kinematics import FaultFrequencies as FaultFrequencies
 from ._physics.kinematics import fault_frequencies as fault_frequencies
+from ._physics.sensor import SensorMode as SensorMode
 from ._physics.slip import KNOTS_PER_REV as KNOTS_PER_REV
 from ._sim.batch import simulate_batch as simulate_batch
 from ._sim.batch import stack_rigs as stack_rigs

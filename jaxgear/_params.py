@@ -22,6 +22,7 @@ from ._model.rig import Rig
 from ._physics.faults import KIND_TABLE, LocalizedFault
 from ._physics.geometry import PROVENANCE as GEOMETRY_PROVENANCE
 from ._physics.mesh import GearMesh
+from ._physics.sensor import SensorMode, validate_mode
 from .rigs._registry import DEFAULT_RIG, RIGS
 from .rigs._registry import rig as builtin_rig
 
@@ -73,10 +74,15 @@ UNITS = {
     "spall_start": "fraction of the path of contact",
     "spall_end": "fraction of the path of contact",
     "crack_ratio": "fraction of the tooth pair stiffness lost",
+    "freq_hz": "Hz (sensor mode natural frequency)",
+    "zeta": "- (sensor mode damping ratio)",
+    "gain": "- (sensor mode gain)",
 }
 
 #: Bearing-block fields that parameter identification trains by default.
 FITTABLE = ("ped_kx", "ped_ky", "ped_cx", "ped_cy", "res_k", "res_c", "bear_c")
+#: Sensor-mode fields trained by default, for every mode a rig has.
+MODE_FITTABLE = ("freq_hz", "zeta", "gain")
 
 
 def fittable_paths(rig: Rig) -> tuple[str, ...]:
@@ -84,7 +90,8 @@ def fittable_paths(rig: Rig) -> tuple[str, ...]:
 
     Every bearing block's pedestal and resonator stiffness and damping (`FITTABLE`)
     and, where the rig has them, the casing modes' stiffness and damping to ground,
-    and the level of the random bearing excitation when it is on.
+    every sensor mode's frequency, damping and gain (`MODE_FITTABLE`), and the level
+    of the random bearing excitation when it is on.
     """
     paths = [f"blocks.{b}.{f}" for b in rig.blocks for f in FITTABLE]
     if rig.operating.force_band > 0:
@@ -92,6 +99,9 @@ def fittable_paths(rig: Rig) -> tuple[str, ...]:
     for name in rig.links:
         if name.startswith("casing_") and name.endswith("_ground"):
             paths += [f"links.{name}.k", f"links.{name}.c"]
+    for b, block in rig.blocks.items():
+        for m in block.modes:
+            paths += [f"blocks.{b}.modes.{m}.{f}" for f in MODE_FITTABLE]
     return tuple(paths)
 
 _SKIP = {"name", "a", "b", "dof", "sensor", "table", "torque_dofs"}  # topology, derived data
@@ -244,6 +254,8 @@ def provenance(rig: Rig, path: str) -> str:
         return GEOMETRY_PROVENANCE.get(field, "[A]")
     if ".fault." in path:
         return "user fault specification (default: healthy)"
+    if ".modes." in path:
+        return "[A] structural mode of the sensor path (fitted or user-given)"
     if path.startswith("meshes.") and field in (
         "spall_depth",
         "crack_ratio",
@@ -291,6 +303,30 @@ def to_toml(rig: Rig, *, only=None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def with_modes(rig: Rig, block: str, modes: dict[str, SensorMode]) -> Rig:
+    """A copy of ``rig`` whose bearing ``block`` has the sensor ``modes`` (by name;
+    they replace the block's modes; ``{}`` removes them)."""
+    if block not in rig.blocks:
+        raise ParameterError(f"no bearing block {block!r}; blocks: {', '.join(rig.blocks)}")
+    for name, mode in modes.items():
+        validate_mode(f"blocks.{block}.modes.{name}", mode)
+    return eqx.tree_at(lambda r: r.blocks[block].modes, rig, dict(sorted(modes.items())))
+
+
+def _add_modes(rig: Rig, data: dict) -> Rig:
+    """The sensor modes a config names that ``rig`` lacks, added (a mode is structure:
+    its name decides the parameter paths; its values are then set as any other)."""
+    for block, table in (data.get("blocks") or {}).items():
+        new = (table.get("modes") or {}) if isinstance(table, dict) else {}
+        if block not in rig.blocks or not isinstance(new, dict):
+            continue  # set_path reports the unknown path
+        have = rig.blocks[block].modes
+        missing = {n: SensorMode(freq_hz=1.0) for n in new if n not in have}
+        if missing:
+            rig = with_modes(rig, block, {**have, **missing})
+    return rig
+
+
 def load_config(text: str, base: Rig | None = None) -> Rig:
     """A rig from TOML text (``to_toml`` format): the named rig (default ``unsw``, as
     everywhere else) with its values set."""
@@ -301,7 +337,7 @@ def load_config(text: str, base: Rig | None = None) -> Rig:
     name = data.pop("rig", None)
     same = base is not None and name in (None, base.name)
     rig = base if same else builtin_rig(name or DEFAULT_RIG)
-
+    rig = _add_modes(rig, data)
     for path, value in flatten(data, settable=False):  # set_path rejects what is not settable
         rig = set_path(rig, path, value)
     return rig

@@ -15,6 +15,7 @@ from jaxtyping import Array, Float
 
 from .._physics.faults import LocalizedFault, fault
 from .._physics.geometry import BearingGeometry
+from .._physics.sensor import SensorMode
 
 
 def _arr(x):
@@ -74,6 +75,9 @@ class PedestalBlock(eqx.Module):
         sharpness: contact-switch sharpness [1/m] (see ``_contact.py``).
         load_x, load_y: constant external force on the shaft node [N].
         speed_ratio: inner-race speed / rig reference shaft speed.
+        modes: structural modes between the pedestal and the accelerometer, by name
+            (`SensorMode`, ``_physics/sensor.py``): the sensor on this block's sprung
+            mass reads them too. None by default (the seed's single resonance).
     """
 
     geometry: BearingGeometry
@@ -93,6 +97,9 @@ class PedestalBlock(eqx.Module):
     load_x: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
     load_y: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
     speed_ratio: Float[Array, ""] = eqx.field(converter=_arr, default=1.0)
+    modes: dict[str, SensorMode] = eqx.field(
+        default_factory=dict, converter=lambda d: dict(sorted(d.items()))
+    )
 
     def dofs(self, name: str) -> list[Dof]:
         """The block's DOF table, names prefixed by the block name."""

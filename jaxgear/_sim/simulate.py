@@ -25,6 +25,7 @@ from .._model.rig import Rig, dof_index, validate_rig
 from .._physics.excitation import draw_excitation
 from .._physics.slip import SlipPattern, draw_slip
 from .._physics.speed import shaft_angle, tacho_times
+from .sensor_path import read_channels, saved_dofs
 from .solver import RK4
 
 #: Default integration step [s], from the UNSW convergence study (docs/convergence_unsw.json:
@@ -207,7 +208,8 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
     """
     slips = draw_slips(rig, slip_key)
     index = dof_index(rig)
-    sel = np.array([index[c] for c in plan.channels])
+    # the channels, and the pedestals that drive their blocks' sensor modes
+    sel = np.array([index[c] for c in saved_dofs(rig, plan.channels)])
     op = rig.operating
     if op.force_band > 0 and plan.dt <= 0:
         raise ParameterError("the random excitation needs a Plan from make_plan (plan.dt)")
@@ -242,7 +244,8 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
     # saved values are at step ends: row i is t = (i + 1) dt
-    acc = sol.ys[plan.n_settle - plan.n_pad - 1 : plan.n_steps - 1]
+    ys = read_channels(rig, plan.channels, sol.ys, dt)  # + sensor modes, from rest
+    acc = ys[plan.n_settle - plan.n_pad - 1 : plan.n_steps - 1]
     out = jax.vmap(lambda x: decimate(x, plan.n_sub), in_axes=1, out_axes=1)(acc)
     ok = eq_ok & (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(out))
     return out, ok
@@ -376,8 +379,10 @@ def simulate(
             "contact is too stiff for it (lower dt or the contact sharpness, check kb)"
         )
     if noise_std > 0:
-        key = jax.random.key(seed + 1 if noise_seed is None else noise_seed)
-        acc = acc + noise_std * np.asarray(jax.random.normal(key, acc.shape))
+        from .noise import sensor_noise
+
+        noise_key = seed + 1 if noise_seed is None else noise_seed
+        acc = acc + sensor_noise(noise_key, *acc.shape, noise_std)
     meta = {
         "rig": rig.name,
         "seed": seed,

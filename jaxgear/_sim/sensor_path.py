@@ -1,0 +1,48 @@
+"""The accelerometer channels: the seed's sprung mass plus the modes of its block.
+
+A channel that is a block's sensor DOF (``B.res_y``) reads, besides that DOF's
+acceleration, the block's `SensorMode` s driven by its pedestal acceleration
+(``B.ped_y``, saved beside the channels for that purpose). Blocks without modes, and
+every other DOF, are read as they are.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from .._model.rig import Rig
+from .._physics.sensor import modal_response
+
+
+def _block_of_sensor(rig: Rig, channel: str) -> str | None:
+    block, _, dof = channel.partition(".")
+    if dof == "res_y" and block in rig.blocks and rig.blocks[block].modes:
+        return block
+    return None
+
+
+def saved_dofs(rig: Rig, channels: tuple[str, ...]) -> tuple[str, ...]:
+    """The DOFs to save during the solve: the channels, then the pedestal DOF of each
+    channel whose block has modes (static: decided by the rig's structure)."""
+    extra = []
+    for c in channels:
+        b = _block_of_sensor(rig, c)
+        if b is not None and f"{b}.ped_y" not in channels + tuple(extra):
+            extra.append(f"{b}.ped_y")
+    return tuple(channels) + tuple(extra)
+
+
+def read_channels(rig: Rig, channels: tuple[str, ...], ys, dt):
+    """The channels' sensor readings from the saved accelerations ``ys`` (steps,
+    `saved_dofs`), sampled every ``dt`` from rest: modes added, extra columns dropped."""
+    if not any(_block_of_sensor(rig, c) for c in channels):
+        return ys
+    names = saved_dofs(rig, channels)
+    cols = []
+    for i, c in enumerate(channels):
+        b = _block_of_sensor(rig, c)
+        col = ys[:, i]
+        if b is not None:
+            col = col + modal_response(ys[:, names.index(f"{b}.ped_y")], dt, rig.blocks[b].modes)
+        cols.append(col)
+    return jnp.stack(cols, axis=1)

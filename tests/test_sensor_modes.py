@@ -1,0 +1,131 @@
+"""The sensor path's structural modes (`_physics/sensor.py`) against closed forms and a
+reference integrator, and in a rig: off by default, differentiable, kept by TOML."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.signal
+
+import jaxgear as jg
+from jaxgear._physics.sensor import SensorMode, modal_response, mode_frf
+
+DT = 1.0 / 96000.0
+
+
+def test_frf_closed_forms():
+    f0, z = 4000.0, 0.03
+    h = lambda f: complex(mode_frf(jnp.asarray(f), f0, z, 1.0))  # noqa: E731
+    assert abs(h(f0) - 1.0) < 1e-12  # the peak: the gain, real
+    lo, hi = f0 * (np.sqrt(1 + z * z) - z), f0 * (np.sqrt(1 + z * z) + z)
+    assert abs(abs(h(lo)) ** 2 - 0.5) < 1e-9 and abs(abs(h(hi)) ** 2 - 0.5) < 1e-9  # -3 dB
+    assert abs(h(1.0)) < 1e-4 and abs(h(4e6)) < 1e-4  # nothing far below or far above
+
+
+def test_modal_response_matches_the_ode_integrated_by_scipy():
+    """z'' + 2 zeta w z' + w^2 z = a_p(t), output 2 zeta w z' (the mode's damping force
+    per unit mass), from rest: solve_ivp (DOP853, tight tolerances) on the analytic
+    input, a sum of sines under a sin^2 window that starts and ends at rest."""
+    n = 4800
+    t = np.arange(n) * DT
+    rng = np.random.default_rng(1)
+    amp, freq, ph = rng.normal(size=5), np.array([300.0, 1100.0, 2900.0, 3950.0, 6100.0]), \
+        rng.uniform(0, 6, 5)  # fmt: skip
+    span = t[-1]
+
+    def a_of(tt):
+        tt = np.asarray(tt)
+        s = np.sum(amp * np.sin(2 * np.pi * freq * tt[..., None] + ph), axis=-1)
+        return s * np.sin(np.pi * tt / span) ** 2
+
+    modes = {"a": SensorMode(4000.0, 0.02, 0.7), "b": SensorMode(1200.0, 0.05, -0.3)}
+    got = np.asarray(modal_response(jnp.asarray(a_of(t)), DT, modes))
+    want = np.zeros(n)
+    for m in modes.values():
+        w, z, g = 2 * np.pi * float(m.freq_hz), float(m.zeta), float(m.gain)
+        def rhs(tt, y, w=w, z=z):
+            return [y[1], a_of(tt) - w * w * y[0] - 2 * z * w * y[1]]
+
+        sol = scipy.integrate.solve_ivp(rhs, (0, span), [0.0, 0.0], method="DOP853",
+                                        t_eval=t, rtol=1e-10, atol=1e-14)  # fmt: skip
+        want += g * 2 * z * w * sol.y[1]
+    err = np.max(np.abs(got - want)) / np.max(np.abs(want))
+    assert err < 1e-3, err
+
+
+@pytest.fixture(scope="module")
+def cwru_modes():
+    """Short CWRU runs: the rig as built, with a zero-gain mode, and with a 2.5 kHz
+    mode (one compiled program per structure)."""
+    with jax.enable_x64(True):
+        base = jg.rig("cwru")
+        zero = jg.with_modes(base, "de", {"m1": SensorMode(2500.0, 0.03, 0.0)})
+        live = jg.with_modes(base, "de", {"m1": SensorMode(2500.0, 0.03, 3.0)})
+        kw = dict(duration=0.05, fs=24000.0, seed=3)
+        return {n: jg.simulate(r, **kw).accel for n, r in
+                (("base", base), ("zero", zero), ("live", live))}  # fmt: skip
+
+
+def test_no_modes_and_zero_gain_give_the_seed_signal(cwru_modes):
+    s = cwru_modes
+    # equal to rounding: the rig with a mode is another compiled program (another
+    # order of floating-point operations), measured 1e-11 of the peak
+    np.testing.assert_allclose(s["zero"], s["base"], rtol=0, atol=1e-9 * np.abs(s["base"]).max())
+
+
+def test_a_mode_adds_its_resonance_to_the_sensor(cwru_modes):
+    f, p_base = scipy.signal.welch(cwru_modes["base"], 24000.0, nperseg=256)
+    _, p_live = scipy.signal.welch(cwru_modes["live"], 24000.0, nperseg=256)
+    near = (f > 2200) & (f < 2800)
+    far = (f > 8000) & (f < 10000)
+    gain_db = 10 * np.log10(p_live / p_base)
+    assert gain_db[near].max() > 6.0  # the mode's peak
+    assert np.abs(np.median(gain_db[far])) < 1.5  # little change far above it
+
+
+def test_gradient_through_a_mode_is_finite():
+    with jax.enable_x64(True):
+        rig = jg.with_modes(jg.rig("cwru"), "de", {"m1": SensorMode(2500.0, 0.03, 0.5)})
+        plan, dt = jg.make_plan(0.01, 24000.0, channels=(rig.sensor,))
+
+        def power(freq):
+            r = eqx.tree_at(lambda r: r.blocks["de"].modes["m1"].freq_hz, rig, freq)
+            acc, _ = jg.trajectory(r, jax.random.key(0), dt, plan)
+            return jnp.mean(acc**2)
+
+        g = jax.grad(power)(jnp.asarray(2500.0))
+    assert np.isfinite(float(g)) and float(g) != 0.0
+
+
+def test_modes_survive_toml_and_are_validated():
+    rig = jg.with_modes(jg.rig("cwru"), "de", {"m1": SensorMode(4100.0, 0.02, 0.3)})
+    text = jg.to_toml(rig)
+    assert "[blocks.de.modes.m1]" in text and "[A]" in text.split("[blocks.de.modes.m1]")[1]
+    back = jg.load_config(text)  # a plain cwru rig gets the mode from the file
+    assert float(back.blocks["de"].modes["m1"].freq_hz) == 4100.0
+    assert float(back.blocks["de"].modes["m1"].gain) == pytest.approx(0.3)
+    with pytest.raises(jg.ParameterError, match="zeta"):
+        jg.with_modes(jg.rig("cwru"), "de", {"m1": SensorMode(4100.0, 1.5, 0.3)})
+    with pytest.raises(jg.ParameterError, match="freq_hz"):
+        jg.validate_rig(jg.set_path(rig, "blocks.de.modes.m1.freq_hz", -1.0))
+
+
+def test_add_modes_finds_a_known_mode_from_its_spectrum():
+    """A 'measured' record of the excited CWRU rig with a 3 kHz mode (gain 4): peak
+    picking on the model without it starts a mode within a PSD bin of 3 kHz."""
+    import identification as idf
+
+    with jax.enable_x64(True):
+        base = idf.with_excitation(jg.rig("cwru"), band=10800.0, psd=1.0)
+        truth = jg.with_modes(base, "de", {"m1": SensorMode(3000.0, 0.02, 4.0)})
+        meas = jg.simulate(truth, duration=0.4, fs=24000.0, seed=5).accel
+        target = idf.make_target(meas, 24000.0, band=(500.0, 10000.0), nperseg=512)
+        got = idf.add_modes(base, target, 2, duration=0.1, seed=6).blocks["de"].modes
+    freqs = sorted(float(m.freq_hz) for m in got.values())
+    assert any(abs(f - 3000.0) <= 24000.0 / 512 for f in freqs), freqs
+    m = min(got.values(), key=lambda m: abs(float(m.freq_hz) - 3000.0))
+    assert 0.005 <= float(m.zeta) <= 0.2 and float(m.gain) > 0.5
