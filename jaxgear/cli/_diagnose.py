@@ -15,8 +15,8 @@ def add_parser(sub) -> None:
     g.add_argument("--fs", type=float, help="sample rate [Hz] (required for .npy/.csv)")
     g.add_argument(
         "--bearing",
-        help="catalogue bearing (default: skf6205 for CWRU, mfpt for "
-        "MFPT, the simulated bearing for jaxgear .npz)",
+        help="catalogue bearing (default: skf6205 for CWRU drive-end files, skf6203 for "
+        "*_Fan_End_* ones, mfpt for MFPT, the simulated bearing for jaxgear .npz)",
     )
     g.add_argument(
         "--geometry",
