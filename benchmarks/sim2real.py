@@ -261,15 +261,20 @@ def build_training_set(spec: str, cache: pathlib.Path, chunk: int | None, progre
     digest = hashlib.sha256(spec.encode()).hexdigest()[:16]
     store = cache / f"sim2real_{digest}.zarr"
     cache.mkdir(parents=True, exist_ok=True)
+    log = store.with_suffix(".build.json")  # how long the build took, for a reused store
     if store.is_dir():
         try:
             jg.open_dataset(store)  # complete
-            return store, 0.0, True
+            built = json.loads(log.read_text()) if log.is_file() else {}
+            return store, built.get("seconds"), True
         except Exception:  # incomplete: finish it
             pass
     t = time.perf_counter()
     jg.build_dataset(spec, store, resume=True, chunk=chunk, progress=progress)
-    return store, time.perf_counter() - t, False
+    seconds = time.perf_counter() - t
+    log.write_text(json.dumps({"seconds": round(seconds, 1), "cpus": os.cpu_count(),
+                               "load_avg_1min": round(os.getloadavg()[0], 2)}))  # fmt: skip
+    return store, seconds, False
 
 
 def simulated_features(store: pathlib.Path, piece_s: float, seed: int = 0):
@@ -413,6 +418,29 @@ def evaluate(model, names, measured, rows) -> tuple[dict, list]:
     return report(y, np.array(pred)), per_record
 
 
+#: record subsets reported apart: the 7 records of notebook 04 / issue 16's baseline
+#: (0.61 there), and the drive-end 12 kHz faults with the normal record
+SUBSETS = {
+    "issue16_7_records": (97, 105, 209, 130, 234, 118, 222),
+    "drive_end_12k_and_normal": None,
+}
+
+
+def subsets(per_record: list) -> dict:
+    """Accuracy over `SUBSETS` of the records (those present)."""
+    out = {}
+    for name, numbers in SUBSETS.items():
+        if numbers is None:
+            keep = [r for r in per_record if r["file"].startswith(("12k_Drive", "normal"))]
+        else:
+            keep = [r for r in per_record if parse_cwru_name(r["file"])["record"] in numbers]
+        n = sum(r["pieces"] for r in keep)
+        if n:
+            hit = sum(r["predicted"][r["label"]] for r in keep)
+            out[name] = {"records": len(keep), "pieces": n, "accuracy": round(hit / n, 4)}
+    return out
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--records", required=True, type=pathlib.Path, help="folder of CWRU .mat files")
@@ -485,7 +513,7 @@ def main(argv=None) -> dict:
             "n_signals": int(tomllib.loads(spec)["dataset"]["n_samples"]),
             "failed_signals": failed,
             "n_pieces": int(len(y)),
-            "generation_s": round(build_s, 1),
+            "generation_s": None if build_s is None else round(build_s, 1),  # also reused
             "reused_store": reused,
             "measured_records_used": 0,
         },
@@ -495,6 +523,7 @@ def main(argv=None) -> dict:
         "piece_s": a.piece_s,
         "feature_rate_hz": FS,
         "test": result,
+        "subsets": subsets(per_record),
         "records": per_record,
         "other_classifiers_on_measured": {
             k: {
