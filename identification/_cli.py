@@ -233,6 +233,9 @@ def _run(a) -> None:
         block = rigs[0].sensor.split(".")[0]
         modes = picked.blocks[block].modes
         rigs = [jg.with_modes(r, block, modes) for r in rigs]  # one structure, shared
+        if not a.no_excitation:  # the modes add power: the excitation level again
+            rigs = [calibrate_excitation(r, t, duration=a.duration, seed=a.seed)
+                    for r, t in zip(rigs, targets)]  # fmt: skip
         say("jaxgear: sensor modes at " + (", ".join(
             f"{float(m.freq_hz):.0f} Hz (zeta {float(m.zeta):.3f})" for m in modes.values()
         ) or "none: no peak stands out"))  # fmt: skip

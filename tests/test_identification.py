@@ -444,6 +444,7 @@ def no_simulation(monkeypatch):
         (["--steps", "0"], "--steps must be >= 1"),
         (["--seeds", "0"], "--seeds must be >= 1"),
         (["--restarts", "-1"], "--restarts must be >= 0"),
+        (["--modes", "-2"], "--modes must be >= 0"),
         (["--prior-std", "-1"], "--prior-std must be > 0"),
         (["--prior-std", "nan"], "--prior-std must be > 0"),
         (["--out", "/nonexistent/dir/f.toml"], "does not exist"),
