@@ -43,7 +43,7 @@ from .._physics.faults import FaultArrays, fault_arrays, fault_loss
 from .._physics.kinematics import cage_ratio, spin_ratio
 from .._physics.mesh import MeshConstants, mesh_constants, mesh_force_at
 from .._physics.slip import SlipPattern, padded_knots, slip_from_padded
-from .._physics.speed import SpeedTerms, deviation, factor_and_rate, speed_terms
+from .._physics.speed import SpeedTerms, deviation, factor_and_rate, kinematics, speed_terms
 from .rig import Rig, assemble, dof_index, dof_table
 
 
@@ -127,10 +127,14 @@ class Model(eqx.Module):
         """Contact forces g: each bearing's (f_x..., f_y...) on its outer race, then each
         mesh's line-of-action force [N]. ``faults=False`` (static) leaves every bearing
         and tooth fault out."""
+        return self._contact_forces(t, self.angle_deviation(t), q, v, faults)
+
+    def _contact_forces(self, t, d, q, v, faults: bool):
+        """`contact_forces` with the angle deviation ``d`` [rad] already computed."""
         b, nb = self.bearings, self.n_blocks
         rel = self.incidence @ q
         dx, dy = rel[:nb], rel[nb : 2 * nb]
-        d = self.angle_deviation(t)  # every angle: nominal rate x t + ratio x d
+        # every angle: nominal rate x t + ratio x d
         cage = b.w_cage * t + b.k_cage * d + b.cage0
         slip = jax.vmap(slip_from_padded)(b.slip_knots, b.slip_scale, cage)
         cos_phi, sin_phi = rotate_balls(b.cos_base, b.sin_base, cage, slip)
@@ -182,9 +186,10 @@ class Model(eqx.Module):
     def forces(self, t, q, v, faults: bool = True):
         """Total force on every DOF [N or N m]: f_static - K q - C v - G^T g (and the
         d'Alembert torques of a changing speed)."""
-        g = self.contact_forces(t, q, v, faults)
+        dev, rate = kinematics(self.speed, t)  # one pass for the angles and alpha
+        g = self._contact_forces(t, self.mesh_rate * dev, q, v, faults)
         f = self.f_static + self.neg_k @ q + self.neg_c @ v - g @ self.incidence
-        return f if self.inertia is None else f + self.inertial_forces(t)
+        return f if self.inertia is None else f + self.inertia * (self.mesh_rate * rate)
 
     def accel(self, t, q, v):
         """Accelerations M^-1 f [m/s^2 or rad/s^2]."""

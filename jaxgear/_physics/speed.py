@@ -169,6 +169,9 @@ class SpeedTerms(eqx.Module):
     sine_depth: Float[Array, ""]
     sine_w: Float[Array, ""]  # 2 pi sine_hz [rad/s]
     sine_phase: Float[Array, ""]
+    sine_int: Float[Array, ""]  # a / w [s] (0 at w = 0)
+    sine_lin: Float[Array, ""]  # a sin(phi) at w = 0 (the limit of the integral), else 0
+    sine_rate: Float[Array, ""]  # a w [1/s]
     t_start: Float[Array, ""]  # model time of record time 0 [s]
     offset: Float[Array, ""]  # D at model time 0 [s]
 
@@ -178,14 +181,19 @@ def speed_terms(p: SpeedProfile, t_start=0.0) -> SpeedTerms:
     record time 0 (outside the time loop)."""
     widths = jnp.diff(p.times)
     dev = p.factors - 1.0
+    on = p.sine_hz > 0
+    w = 2.0 * jnp.pi * p.sine_hz
     s = SpeedTerms(
         times=p.times,
         dev=dev,
         slopes=jnp.diff(dev) / widths,
         widths=widths,
         sine_depth=p.sine_depth,
-        sine_w=2.0 * jnp.pi * p.sine_hz,
+        sine_w=w,
         sine_phase=p.sine_phase,
+        sine_int=jnp.where(on, p.sine_depth / jnp.where(on, w, 1.0), 0.0),
+        sine_lin=jnp.where(on, 0.0, p.sine_depth * jnp.sin(p.sine_phase)),
+        sine_rate=p.sine_depth * w,
         t_start=jnp.asarray(t_start, dtype=p.times.dtype),
         offset=jnp.zeros((), p.times.dtype),
     )
@@ -200,13 +208,8 @@ def _integral(s: SpeedTerms, tau):
     u = jnp.clip(tau - s.times[:-1], 0.0, s.widths)
     within = jnp.sum(s.dev[:-1] * u + 0.5 * s.slopes * u * u)
     after = s.dev[-1] * jnp.maximum(tau - s.times[-1], 0.0)
-    # sine part: -a cos(w tau + phi) / w; at w = 0 its limit a sin(phi) tau (double where)
-    on = s.sine_w > 0
-    w = jnp.where(on, s.sine_w, 1.0)
-    sine = jnp.where(
-        on, -s.sine_depth * jnp.cos(w * tau + s.sine_phase) / w,
-        s.sine_depth * jnp.sin(s.sine_phase) * tau,
-    )
+    # sine part: -a cos(w tau + phi) / w; at w = 0 its limit a sin(phi) tau
+    sine = s.sine_lin * tau - s.sine_int * jnp.cos(s.sine_w * tau + s.sine_phase)
     return before + within + after + sine
 
 
@@ -214,6 +217,26 @@ def deviation(s: SpeedTerms, t):
     """D(t) = int_0^t (f(u) / shaft_hz - 1) du [s] at model time ``t`` [s]: the shaft
     angle is w0 (t + D(t))."""
     return _integral(s, t - s.t_start) - s.offset
+
+
+def kinematics(s: SpeedTerms, t):
+    """(D(t) [s], d(f / shaft_hz)/dt [1/s]) at model time ``t`` [s] in one pass (the
+    time loop's form of `deviation` and `factor_and_rate`: one cosine, a few
+    operations on the K - 1 segments)."""
+    tau = t - s.t_start
+    x = tau - s.times[:-1]
+    u = jnp.clip(x, 0.0, s.widths)
+    c = jnp.cos(s.sine_w * tau + s.sine_phase)
+    dev = (
+        s.dev[0] * jnp.minimum(tau - s.times[0], 0.0)
+        + jnp.sum(s.dev[:-1] * u + 0.5 * s.slopes * u * u)
+        + s.dev[-1] * jnp.maximum(tau - s.times[-1], 0.0)
+        + s.sine_lin * tau
+        - s.sine_int * c
+        - s.offset
+    )
+    rate = jnp.sum(jnp.where((x >= 0.0) & (x < s.widths), s.slopes, 0.0)) + s.sine_rate * c
+    return dev, rate
 
 
 def factor_and_rate(s: SpeedTerms, t):
