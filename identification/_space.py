@@ -27,6 +27,9 @@ from jaxgear import UNITS, ParameterError, Rig, fittable_paths, get_path, path_g
 DEFAULT_RANGE = 100.0
 #: Largest damping ratio of a fitted sensor mode (a resonance, not a plateau).
 ZETA_CAP = 0.5
+#: Smallest damping ratio of a fitted sensor mode [A]: lightly damped housings are
+#: 0.5-2 %; at 0.005 a 4 kHz mode rings 8 ms, well inside a 0.1 s record.
+ZETA_FLOOR = 0.005
 
 
 def split_record(path: str) -> tuple[str, int | None]:
@@ -130,6 +133,16 @@ def _positive_scalar(rig: Rig, path: str, what: str = "") -> float:
     return v
 
 
+def _lower_floor(path: str) -> float:
+    """Physical floor of a parameter: a sensor mode's damping ratio stays at least
+    `ZETA_FLOOR` (lighter, its peak is narrower than a Welch bin and rings longer than
+    the simulated record: the fit then trades gain against damping in one bin)."""
+    parts = path.split(".")
+    if len(parts) == 5 and parts[2] == "modes" and parts[4] == "zeta":
+        return ZETA_FLOOR
+    return 0.0
+
+
 def _upper_cap(rig: Rig, path: str) -> float:
     """Physical ceiling of a parameter: a fault slot stays narrower than half a ball; a
     sensor mode stays a resonance (damping ratio at most `ZETA_CAP`)."""
@@ -215,7 +228,9 @@ def param_space(
         caps.append(min(_upper_cap(rigs[j], base) for j, _ in vals))
         records.append(tuple(j for j, _ in vals))
     ref = np.asarray(ref)
-    lo, hi = ref / DEFAULT_RANGE, np.minimum(ref * DEFAULT_RANGE, np.maximum(caps, ref))
+    floors = np.array([_lower_floor(split_record(p)[0]) for p in paths])
+    lo = np.maximum(ref / DEFAULT_RANGE, np.minimum(floors, ref))
+    hi = np.minimum(ref * DEFAULT_RANGE, np.maximum(caps, ref))
     for p, (a, b) in (bounds or {}).items():
         if p not in paths:
             raise ParameterError(f"bounds given for {p!r}, which is not fitted")
