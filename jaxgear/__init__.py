@@ -19,6 +19,7 @@ from ._model.rig import dof_index as dof_index
 from ._model.rig import dof_table as dof_table
 from ._model.rig import resonance_hz as resonance_hz
 from ._model.rig import validate_rig as validate_rig
+from ._model.rig import with_speed as with_speed
 from ._params import FITTABLE as FITTABLE
 from ._params import UNITS as UNITS
 from ._params import fittable_paths as fittable_paths
@@ -52,6 +53,16 @@ from ._physics.kinematics import FaultFrequencies as FaultFrequencies
 from ._physics.kinematics import fault_frequencies as fault_frequencies
 from ._physics.sensor import SensorMode as SensorMode
 from ._physics.slip import KNOTS_PER_REV as KNOTS_PER_REV
+from ._physics.speed import SpeedProfile as SpeedProfile
+from ._physics.speed import constant_profile as constant_profile
+from ._physics.speed import parse_speed as parse_speed
+from ._physics.speed import ramp as ramp
+from ._physics.speed import ramp_up_down as ramp_up_down
+from ._physics.speed import shaft_angle as shaft_angle
+from ._physics.speed import shaft_speed as shaft_speed
+from ._physics.speed import sine_speed as sine_speed
+from ._physics.speed import table_speed as table_speed
+from ._physics.speed import tacho_times as tacho_times
 from ._sim.batch import simulate_batch as simulate_batch
 from ._sim.batch import stack_rigs as stack_rigs
 from ._sim.simulate import DEFAULT_DT as DEFAULT_DT

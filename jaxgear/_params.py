@@ -75,6 +75,11 @@ UNITS = {
     "spall_end": "fraction of the path of contact",
     "crack_ratio": "fraction of the tooth pair stiffness lost",
     "freq_hz": "Hz (sensor mode natural frequency)",
+    "times": "s (speed profile knots, record time)",
+    "factors": "- (speed / shaft_hz at the knots)",
+    "sine_depth": "- (relative speed fluctuation)",
+    "sine_hz": "Hz (speed fluctuation frequency)",
+    "sine_phase": "rad",
     "zeta": "- (sensor mode damping ratio)",
     "gain": "- (sensor mode gain)",
 }

@@ -14,6 +14,14 @@ from ._loaders import STANDARD_GRAVITY as STANDARD_GRAVITY
 from ._loaders import UNITS_TO_SI as UNITS_TO_SI
 from ._loaders import Recording as Recording
 from ._loaders import load as load
+from ._orders import angle_from_speed as angle_from_speed
+from ._orders import angle_from_tacho as angle_from_tacho
+from ._orders import order_envelope_spectrum as order_envelope_spectrum
+from ._orders import order_map as order_map
+from ._orders import order_spectrum as order_spectrum
+from ._orders import order_track as order_track
+from ._orders import peak_order as peak_order
+from ._orders import track_speed as track_speed
 from ._plot import plot_diagnosis as plot_diagnosis
 from ._plot import plot_psd_comparison as plot_psd_comparison
 from ._plot import plot_signal as plot_signal
