@@ -45,7 +45,8 @@ def add_parser(sub) -> None:
         default=[],
         metavar="FILE=KIND[:WIDTH]",
         help=(
-            "a recording's known fault on the sensor's bearing: KIND outer/inner/ball, "
+            "a recording's known fault on the sensor's bearing: KIND a fault kind (outer, "
+            "inner, ball, extended_outer, extended_inner), "
             "WIDTH the slot width [m] (default the rig's, 0.1778e-3 for races); FILE as "
             "given or its base name; repeatable"
         ),
@@ -121,7 +122,7 @@ def _pair(text: str, what: str) -> tuple[float, float]:
 
 def _parse_faults(a) -> dict:
     """--fault-of FILE=KIND[:WIDTH] -> {index of the measured file: (kind, width or None)}."""
-    from jaxgear import ParameterError
+    from jaxgear import KIND_TABLE, ParameterError
 
     out = {}
     for text in a.fault_of:
@@ -135,8 +136,9 @@ def _parse_faults(a) -> dict:
                 f"--fault-of {text!r}: {file!r} {why} of the recordings ({', '.join(a.measured)})"
             )
         kind, colon, width = spec.partition(":")
-        if kind not in ("outer", "inner", "ball"):
-            raise ParameterError(f"--fault-of {text!r}: KIND must be outer, inner or ball")
+        kinds = [k for k in KIND_TABLE if k != "none"]  # the fault-kind table
+        if kind not in kinds:
+            raise ParameterError(f"--fault-of {text!r}: KIND must be one of {', '.join(kinds)}")
         w = None
         if colon:
             try:

@@ -171,10 +171,14 @@ def test_bad_input_is_one_line_exit_2_nothing_written(index, files, tmp_path, ca
 
 
 class _Signal:
+    """What the CLI reads of a `jaxgear.Signal` (the tacho channel included)."""
+
     def __init__(self, rig, fs):
         self.accel = np.random.default_rng(0).normal(size=600)
         self.fs = fs
         self.meta = {"rig": rig.name}
+        self.shaft_angle = 2 * np.pi * 30.0 * np.arange(600) / fs
+        self.tacho = np.arange(0.0, 600 / fs, 1 / 30.0)
 
 
 @pytest.fixture

@@ -42,6 +42,7 @@ from ._evidence import family_evidence as family_evidence
 from ._evidence import family_scores, measure
 from ._kurtogram import envelope_kurtosis, kurtogram
 from ._spectra import squared_envelope_spectrum
+from ._speed import _positive
 from ._speed import estimate_shaft_speed as estimate_shaft_speed
 from ._speed import estimate_speed_range as estimate_speed_range
 
@@ -56,23 +57,13 @@ MIN_SAMPLES = 2048  # the kurtogram's narrowest bands (fs/128) hold >= 16 sample
 MIN_BAND_HZ = 600.0  # narrowest envelope band the kurtogram may choose
 
 
-def _number(v, what: str) -> float:
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{what} must be a number, got {v!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ParameterError(f"{what} must be a positive finite number, got {v!r}")
-    return v
-
-
 def check_record(x, fs: float, geometry: BearingGeometry, shaft_hz: float) -> None:
     """Raise `ParameterError` if the record cannot be diagnosed: ``fs`` or
     ``shaft_hz`` not positive and finite, fault lines too high for the rate (an
     envelope band of max(600 Hz, 3x the highest line) must fit below fs/2), a record
     shorter than max(`MIN_SAMPLES`, `MIN_DURATION` fs), a flat or non-finite signal."""
-    fs = _number(fs, "fs (the sample rate)")
-    shaft_hz = _number(shaft_hz, "shaft speed")
+    fs = _positive(fs, "fs (the sample rate)")
+    shaft_hz = _positive(shaft_hz, "shaft speed")
     x = np.asarray(x, dtype=float)
     ff = fault_frequencies(geometry, shaft_hz).as_dict()
     top = max(("bpfo", "bpfi", "2xbsf"), key=lambda k: float(ff[k]))
@@ -171,7 +162,7 @@ def _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range):
     if shaft_hz is None:
         if speed_range is None:
             raise ParameterError("no shaft speed: give shaft_hz or a speed_range to search")
-        lo, hi = (_number(v, "speed range") for v in speed_range)
+        lo, hi = (_positive(v, "speed range") for v in speed_range)
         check_record(x, fs, geometry, hi)
         found, info = estimate_speed_range(x, fs, lo, hi)
         return found, {"source": "estimated", **info, "hz": round(found, 4),
@@ -208,7 +199,7 @@ def diagnose(
         routes: the routes tried in order (module notes), from `ROUTES`.
     """
     x = np.asarray(x, dtype=float)
-    fs = _number(fs, "fs (the sample rate)")
+    fs = _positive(fs, "fs (the sample rate)")
     speed, speed_info = _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range)
     routes = ("cpw",) if whiten else tuple(routes)
     if not routes or any(r not in ROUTES for r in routes):
