@@ -1,5 +1,8 @@
 """A plain NumPy/SciPy implementation of jaxgear's equations of motion (an oracle).
 
+One concept, kept in one module on purpose (past the ~600-line guide): the whole model
+written again, so that a reader can check it against the seed in one place.
+
 This is the program a user without jaxgear would write for the same model: the
 parameters are read out of a `Rig` once into NumPy arrays (`reference_model`), the
 vector field is vectorised NumPy over all rolling elements of all bearings
