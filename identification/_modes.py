@@ -17,7 +17,6 @@ The modes are then fitted with the rest (`fittable_paths` lists them).
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -30,10 +29,10 @@ from jaxgear import (
     Rig,
     SensorMode,
     make_plan,
-    trajectory,
     with_modes,
 )
 
+from ._excite import _run  # one jitted trajectory for both one-shot simulations
 from ._losses import SpectralTarget, _psd_db
 
 #: Smallest shortfall peak taken for a mode [dB above its surroundings].
@@ -42,9 +41,6 @@ MIN_PROMINENCE_DB = 3.0
 MIN_SPACING = 0.03
 #: Damping ratios a picked mode may start with.
 ZETA_RANGE = (0.005, 0.2)
-
-_run = eqx.filter_jit(trajectory)
-
 
 def _half_power_zeta(freqs, psd_db, i) -> float:
     """Damping ratio from the -3 dB width of the peak at bin i (half-power method:
