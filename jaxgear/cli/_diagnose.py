@@ -35,6 +35,20 @@ def add_parser(sub) -> None:
         help="tacho-less speed search [rpm] when the file states no speed (default for "
         "CWRU: 1720,1800, the motor's 3 hp load to synchronous speed)",
     )
+    g.add_argument(
+        "--tacho",
+        metavar="CHANNEL",
+        help="varying speed: diagnose in orders, the shaft angle from this array of the .npz "
+        "(jaxgear simulate writes tacho_times: pulse times [s], tacho: a once-per-rev pulse "
+        "train, shaft_angle: the angle [rad] per sample)",
+    )
+    g.add_argument(
+        "--speed-profile",
+        metavar="SPEC",
+        help="varying speed: diagnose in orders, the shaft angle from this profile (the "
+        "syntax of jaxgear simulate --speed-profile: constant:HZ, ramp:F0:F1[:T[:START]], "
+        "updown:..., sine:MEAN:DEPTH:HZ[:PHASE], table:FILE.csv; or FILE.csv)",
+    )
     g.add_argument("--whiten", action="store_true", help="cepstrum pre-whitening only")
     g.add_argument("--json", help="write the diagnosis as JSON")
     g.add_argument("--plot", help="write the kurtogram / PSD / SES figure")
@@ -55,6 +69,13 @@ def run(a) -> None:
         check_output(a.json, "--json")
     if a.plot:
         check_output(a.plot, "--plot", figure=True)
+    if a.tacho is not None and a.speed_profile is not None:
+        raise jg.ParameterError("give --tacho or --speed-profile, not both")
+    orders = a.tacho is not None or a.speed_profile is not None
+    if orders and (a.shaft_hz is not None or a.speed_range is not None):
+        raise jg.ParameterError(
+            "--tacho / --speed-profile give the speed: drop --shaft-hz and --speed-range"
+        )
     rec = load(a.file, channel=a.channel, fs=a.fs)
     if a.fs is not None and rec.meta.get("expected_fs") and a.fs != rec.meta["expected_fs"]:
         say(
@@ -87,6 +108,9 @@ def run(a) -> None:
             geometry = jg.bearing(name)
     for note in rec.meta.get("notes", ()):
         say(f"jaxgear: note: {a.file}: {note}")
+    if orders:
+        _run_orders(a, rec, geometry)
+        return
     speed_range = None
     if a.speed_range is not None:
         try:
@@ -150,3 +174,68 @@ def run(a) -> None:
                 title=f"{a.file}",
                 fmt=os.path.splitext(a.plot)[1].lower().lstrip("."),
             )
+
+
+def _angle(a, rec):
+    """(shaft angle [rad], kept samples, source) from --tacho or --speed-profile."""
+    import numpy as np
+
+    import jaxgear as jg
+
+    from ..diagnostics._order_verdict import angle_from_channel
+
+    n = rec.signal.size
+    if a.tacho is not None:
+        if rec.meta.get("format") != "npz":
+            raise jg.ParameterError(
+                f"--tacho names an array of a jaxgear .npz; {a.file} is "
+                f"{rec.meta.get('format', 'not one')}: give --speed-profile instead"
+            )
+        with np.load(a.file, allow_pickle=False) as z:
+            if a.tacho not in z:
+                raise jg.ParameterError(
+                    f"{a.file}: no tacho channel {a.tacho!r} (arrays: {', '.join(z.files)})"
+                )
+            channel = np.asarray(z[a.tacho], dtype=float)
+        angle, keep = angle_from_channel(channel, rec.fs, n, name=a.tacho)
+        return angle, keep, {"tacho": a.tacho}
+    spec = a.speed_profile
+    if ":" not in spec and spec.lower().endswith(".csv"):
+        spec = f"table:{spec}"
+    duration = (n - 1) / rec.fs
+    shaft_hz, profile = jg.parse_speed(spec, duration)
+    angle = np.asarray(jg.shaft_angle(shaft_hz, profile, np.arange(n) / rec.fs))
+    return angle, slice(0, n), {"speed_profile": a.speed_profile}
+
+
+def _run_orders(a, rec, geometry) -> None:
+    """The order-domain diagnosis (--tacho / --speed-profile)."""
+    from ..diagnostics._loaders import AtomicOutputs
+    from ..diagnostics._order_verdict import diagnose_orders
+
+    if a.plot:
+        import jaxgear as jg
+
+        raise jg.ParameterError("--plot is not available with --tacho / --speed-profile yet")
+    angle, keep, source = _angle(a, rec)
+    # the bearing's speed per revolution of the tracked (reference) shaft
+    block = rec.meta.get("fault", {}).get("block")
+    ratio = rec.meta.get("params", {}).get("blocks", {}).get(block, {}).get("speed_ratio", 1.0)
+    d = diagnose_orders(
+        rec.signal[keep], rec.fs, geometry, angle, speed_ratio=float(ratio), whiten=a.whiten
+    )
+    out = {**d.as_dict(), "file": str(a.file), "bearing": geometry.name, "angle": source}
+    out["channel"] = rec.meta.get("channel")
+    out["notes"] = list(rec.meta.get("notes", ()))
+    sp = d.speed
+    print(
+        f"{a.file}: verdict {d.verdict} ({d.confidence}, margin {d.margin_db:.1f} dB) in orders, "
+        f"band {d.band_hz[0]:.0f}-{d.band_hz[1]:.0f} Hz, shaft {sp['min_hz']:.3f}-"
+        f"{sp['max_hz']:.3f} Hz over {sp['revs']} revs; scores "
+        + ", ".join(f"{k} {v:.1f} dB" for k, v in d.scores.items())
+    )
+    with AtomicOutputs() as outputs:
+        if a.json:
+            text = json.dumps(out, indent=1, allow_nan=False)
+            with open(outputs.temp(a.json), "w", encoding="utf-8") as fh:
+                fh.write(text)

@@ -14,6 +14,11 @@ from ._loaders import STANDARD_GRAVITY as STANDARD_GRAVITY
 from ._loaders import UNITS_TO_SI as UNITS_TO_SI
 from ._loaders import Recording as Recording
 from ._loaders import load as load
+from ._order_verdict import MIN_REVS as MIN_REVS
+from ._order_verdict import OrderDiagnosis as OrderDiagnosis
+from ._order_verdict import angle_from_channel as angle_from_channel
+from ._order_verdict import diagnose_orders as diagnose_orders
+from ._order_verdict import rising_edges as rising_edges
 from ._orders import angle_from_speed as angle_from_speed
 from ._orders import angle_from_tacho as angle_from_tacho
 from ._orders import order_envelope_spectrum as order_envelope_spectrum
