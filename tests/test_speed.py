@@ -231,3 +231,90 @@ def test_cli_speed_profile_writes_tacho_and_angle(tmp_path, capsys):
     assert main([*argv[:-4], "--shaft-hz", "10", "--speed-profile", "ramp:20:40", "--out",
                  str(tmp_path / "x.npz")]) == 2
     assert "not both" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------ dataset profile keys
+
+PROFILE_SPEC = """
+[dataset]
+rig = "cwru"
+duration = 0.01
+fs = 12000.0
+settle = 0.005
+n_samples = 4
+chunk = 4
+[set]
+speed = 28.0
+sine_hz = 50.0
+[grid]
+speed_end = [28.0, 42.0]
+ramp_time = [0.005, 0.01]
+[random]
+sine_depth = { dist = "uniform", low = 0.0, high = 0.1 }
+"""
+
+
+def test_dataset_profile_keys_set_the_knots_per_sample():
+    """speed_end / ramp_time give each sample the ramp's knots (as `ramp` builds them),
+    sine_* are the profile's fluctuation; sample_rig and the program read the same."""
+    import jaxgear.dataset as D
+    from jaxgear.dataset._table import sample_rig
+
+    spec = D.parse_spec(PROFILE_SPEC)
+    lay = spec.layout
+    leaves = lay.leaves(np.arange(4))
+    cols = lay.cols
+    for i in range(4):
+        end, span = cols["speed_end"][i], cols["ramp_time"][i]
+        _, want = ramp(28.0, end, span)
+        np.testing.assert_allclose(leaves["operating.speed.times"][i], want.times, rtol=1e-15)
+        np.testing.assert_allclose(leaves["operating.speed.factors"][i], want.factors, rtol=1e-15)
+        r = sample_rig(spec, i)
+        np.testing.assert_array_equal(r.operating.speed.factors, want.factors)
+        assert float(r.operating.speed.sine_depth) == cols["operating.speed.sine_depth"][i]
+        assert float(r.operating.speed.sine_hz) == 50.0
+    assert 0.0 < cols["operating.speed.sine_depth"].max() < 0.1
+    # constant (speed_end = speed) and ramped samples are values of one program
+    assert lay.params[-2:] == ("operating.speed.times", "operating.speed.factors")
+
+
+def test_dataset_profile_samples_share_one_compiled_chunk():
+    """A chunk with constant-speed and ramped samples is one compilation; the ramp
+    changes the signal, the constant sample equals the rig at constant speed."""
+    import jaxgear.dataset as D
+    from jaxgear.dataset._program import TRACES
+    from jaxgear.dataset._table import sample_rig
+
+    text = (
+        PROFILE_SPEC.replace("ramp_time = [0.005, 0.01]\n", "")
+        .replace(
+            'sine_depth = { dist = "uniform", low = 0.0, high = 0.1 }',
+            'slip_seed = { dist = "integers", low = 0, high = 1 }',
+        )
+        .replace("n_samples = 4\nchunk = 4", "n_samples = 2\nchunk = 2")
+        .replace("sine_hz = 50.0\n", "")
+    )
+    spec = D.parse_spec(text)
+    before = sum(TRACES.values())
+    const, ramped = (D.generate_sample(spec, i) for i in range(2))
+    assert sum(TRACES.values()) - before == 1
+    assert np.all(np.isfinite(const)) and np.all(np.isfinite(ramped))
+    assert np.max(np.abs(ramped - const)) > 1e-3 * np.max(np.abs(const))
+    assert np.allclose(np.asarray(sample_rig(spec, 0).operating.speed.factors), 1.0)
+
+
+@pytest.mark.parametrize(
+    "tables, message",
+    [
+        ("[set]\nramp_time = 0.5", "ramp_time needs speed_end"),
+        ('[set]\nspeed_end = 10.0\n"operating.speed.factors" = [1, 2, 2, 2]', "drop operating"),
+        ("[grid]\nspeed_end = [10.0, -1.0]", r"sample 1 \(speed_end=-1.0\): speed_end must be > 0"),
+        ("[set]\nsine_depth = 0.5\n[grid]\nspeed_end = [14.0, 2.0]", "speed must stay positive"),
+    ],
+)
+def test_dataset_profile_key_errors(tables, message):
+    import jaxgear.dataset as D
+
+    head = '[dataset]\nrig = "cwru"\nduration = 0.01\nfs = 12000.0\nn_samples = 2\n'
+    with pytest.raises(jg.ParameterError, match=message):
+        D.parse_spec(head + tables.replace("[set]", "[set]\nspeed = 28.0", 1))

@@ -62,7 +62,20 @@ FAULT_FIELDS = {
     "equal_depths": "bool",
     "seed": "int",
 }
-SPECIAL_NAMES = ("speed", "load", "slip_seed", "noise_seed", "noise_std")
+SPECIAL_NAMES = ("speed", "load", "slip_seed", "noise_seed", "noise_std", "speed_end", "ramp_time")
+#: Speed-profile names: a linear ramp from ``speed`` at record time 0 to ``speed_end``
+#: [Hz] over ``ramp_time`` [s] (default: the record's duration), held after it; they set
+#: ``operating.speed.times`` / ``factors`` per sample (the knots are array leaves, so
+#: constant and varying speed share one compiled program).
+PROFILE_NAMES = ("speed_end", "ramp_time")
+#: Aliases of the profile's sinusoidal fluctuation (``speed (1 + sine_depth sin(2 pi
+#: sine_hz t + sine_phase))``), parameter paths of their own.
+SPEED_ALIASES = {
+    "speed": "operating.shaft_hz",
+    "sine_depth": "operating.speed.sine_depth",
+    "sine_hz": "operating.speed.sine_hz",
+    "sine_phase": "operating.speed.sine_phase",
+}
 #: distribution -> (required keys, optional keys)
 DISTRIBUTIONS = {
     "uniform": ({"low", "high"}, set()),
@@ -282,7 +295,7 @@ def parse_spec(text: str) -> DatasetSpec:
             if axis.name in axes:
                 raise ParameterError(
                     f"{where}: {axis.name} is given twice (in [set], [grid] or [random], "
-                    "or by an alias: speed, load, fault.FIELD)"
+                    "or by an alias: speed, load, sine_depth, sine_hz, sine_phase, fault.FIELD)"
                 )
             axes[axis.name] = axis
             if table == "set":
@@ -300,6 +313,7 @@ def parse_spec(text: str) -> DatasetSpec:
         for path, value in fixed_params:
             rig = set_path(rig, path, value)
         validate_rig(rig)
+        _check_profile_names(axes)
 
         grid_size = math.prod(len(v) for v in grid.values()) if grid else 1
         if "n_samples" not in ds and grid:
@@ -365,10 +379,12 @@ def _load_path(rig: Rig) -> str:
 
 def _resolve(name: str, rig: Rig, where: str, *, sweep: bool) -> _Axis:
     """The canonical axis of a spec name (aliases resolved, path checked)."""
-    if name == "speed":
-        name = "operating.shaft_hz"
+    if name in SPEED_ALIASES:
+        name = SPEED_ALIASES[name]
     elif name == "load":
         name = _load_path(rig)
+    if name in PROFILE_NAMES:
+        return _Axis(name, "profile", "float")
     if name in ("slip_seed", "noise_seed"):
         return _Axis(name, "seed", "int")
     if name == "noise_std":
@@ -408,6 +424,16 @@ def _resolve(name: str, rig: Rig, where: str, *, sweep: bool) -> _Axis:
         )
     kind = leaf.dtype.kind
     return _Axis(name, "param", {"f": "float", "b": "bool"}.get(kind, "int"))
+
+
+def _check_profile_names(axes: dict) -> None:
+    """``ramp_time`` needs ``speed_end``; ``speed_end`` replaces the profile's knots,
+    which may then not be given as paths too."""
+    if "ramp_time" in axes and "speed_end" not in axes:
+        raise ParameterError("ramp_time needs speed_end (the speed the ramp reaches) [Hz]")
+    knots = [k for k in ("operating.speed.times", "operating.speed.factors") if k in axes]
+    if "speed_end" in axes and knots:
+        raise ParameterError(f"speed_end sets the speed profile's knots: drop {', '.join(knots)}")
 
 
 def _scalar(axis: _Axis, v, where: str):
@@ -539,6 +565,13 @@ load = { dist = "normal", mean = 200.0, std = 30.0, low = 120.0, high = 280.0 } 
 "blocks.out_a.res_k" = { dist = "loguniform", low = 6e9, high = 1.2e10 }  # [N/m]
 slip_seed = { dist = "integers", low = 0, high = 1000000 }  # default: 0..2**31-1
 # noise_seed = { dist = "integers", low = 0, high = 1000 }  # default: as slip_seed
+# speed_end = { dist = "uniform", low = 6.0, high = 14.0 }  # a run-up or coast-down:
+#                           # speed -> speed_end [Hz], linear over the record
+# ramp_time = { dist = "uniform", low = 0.2, high = 1.0 }  # [s] ramp length, then held
+#                           # (needs speed_end; default: the duration)
+# sine_depth = { dist = "uniform", low = 0.0, high = 0.1 }  # fluctuation: speed (1 +
+# sine_hz = { dist = "uniform", low = 0.5, high = 2.0 }     # sine_depth sin(2 pi sine_hz
+#                           # t + sine_phase)); sine_phase [rad]; combines with speed_end
 # "fault.ball" = { dist = "choice", values = [0, 3, 6], p = [0.5, 0.25, 0.25] }
 #
 # Other fault fields (fault.FIELD or fault.BLOCK.FIELD): depth [m] (0.5 mm),

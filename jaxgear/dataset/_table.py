@@ -23,6 +23,7 @@ from .._physics.faults import (
     ROUGHNESS_KNOTS,
     fault,
 )
+from .._physics.speed import N_KNOTS
 from .._sim.load_zone import load_zone_direction
 from .._sim.simulate import (
     Plan,
@@ -143,6 +144,9 @@ class _Layout:
         for p in self.params:
             leaf = get_path(self.base, p)
             col = self.cols[p][idx].astype(leaf.dtype)
+            if col.ndim == 1 + leaf.ndim:  # a column per knot (the speed profile's)
+                out[p] = col
+                continue
             out[p] = np.broadcast_to(
                 col.reshape((-1,) + (1,) * leaf.ndim), (len(idx),) + leaf.shape
             )
@@ -185,6 +189,9 @@ def _build_layout(spec: DatasetSpec) -> _Layout:
     cols = _columns(spec)
     n = spec.n_samples
     params = tuple(a.name for a in spec.axes.values() if a.target == "param" and a.name in cols)
+    if "speed_end" in cols:  # a ramp: the profile's knots per sample
+        cols.update(_profile_columns(spec, cols, rig))
+        params += PROFILE_KNOTS
     blocks = tuple(
         dict.fromkeys(a.name.split(".")[1] for a in spec.axes.values() if a.target == "fault")
     )
@@ -208,6 +215,46 @@ def _build_layout(spec: DatasetSpec) -> _Layout:
     lay = _Layout(rig, plan, dt, params, blocks, knots, auto, cols, faults, _load_path(rig))
     _validate_samples(spec, lay)
     return lay
+
+
+PROFILE_KNOTS = ("operating.speed.times", "operating.speed.factors")
+
+
+def _profile_columns(spec: DatasetSpec, cols: dict, rig: Rig) -> dict[str, np.ndarray]:
+    """The speed profile's knots per sample, shape (n_samples, N_KNOTS), of the ramp
+    ``speed`` -> ``speed_end`` over ``ramp_time`` from record time 0 (held after it;
+    the settling before record time 0 runs at ``speed``), checked per sample."""
+    n = spec.n_samples
+    shaft = cols.get("operating.shaft_hz", np.full(n, float(rig.operating.shaft_hz)))
+    end = cols["speed_end"]
+    span = cols.get("ramp_time", np.full(n, spec.duration))
+    depth = np.abs(
+        cols.get("operating.speed.sine_depth", np.full(n, float(rig.operating.speed.sine_depth)))
+    )
+    for name, v in (("speed_end", end), ("ramp_time", span)):
+        bad = ~(np.isfinite(v) & (v > 0))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ParameterError(
+                f"sample {i} ({_describe_cols(spec, cols, i)}): {name} must be > 0, got {v[i]!r}"
+            )
+    r = end / shaft
+    low = np.minimum(r, 1.0) - depth
+    if (low <= 0).any():
+        i = int(np.flatnonzero(low <= 0)[0])
+        raise ParameterError(
+            f"sample {i} ({_describe_cols(spec, cols, i)}): the speed must stay positive: "
+            f"min(1, speed_end / speed) = {min(r[i], 1.0):g} - |sine_depth| {depth[i]:g} <= 0"
+        )
+    extra = np.arange(1, N_KNOTS - 1, dtype=float)  # knots after the ramp, 1 s apart
+    times = np.column_stack([np.zeros(n), span, span[:, None] + extra[None, :]])
+    factors = np.column_stack([np.ones(n), np.repeat(r[:, None], N_KNOTS - 1, axis=1)])
+    return {"operating.speed.times": times, "operating.speed.factors": factors}
+
+
+def _describe_cols(spec: DatasetSpec, cols: dict, i: int) -> str:
+    names = [k for k in (*spec.grid, *spec.random) if k in cols]
+    return ", ".join(f"{k}={cols[k][i].item()!r}" for k in names) or "fixed values only"
 
 
 def _possible_kinds(spec: DatasetSpec, block: str) -> set[str]:
@@ -244,7 +291,10 @@ def _validate_samples(spec: DatasetSpec, lay: _Layout) -> None:
         raise ParameterError(f"noise_std must be >= 0, got {cols['noise_std'].min()}")
 
     def rig_of(idx):  # the rig whose leaves hold samples idx (fault axis = samples)
-        leaves = {p: cols[p][idx] for p in lay.params}
+        if len(idx) == 1:  # one sample: every parameter in its own shape
+            leaves = {p: cols[p][idx[0]] for p in lay.params}
+        else:  # the profile's knot columns (n, K) are checked sample by sample only
+            leaves = {p: cols[p][idx] for p in lay.params if cols[p].ndim == 1}
         for b in lay.fault_blocks:
             f = lay.faults[b]
             for field in _LEAF_FIELDS[:-1]:
