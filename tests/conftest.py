@@ -1,22 +1,54 @@
 """Test configuration: jaxgear's XLA loop setting, float64 and strict dtype promotion
-(the library sets none of them on import)."""
+(the library sets none of them on import), one persistent compilation cache for the
+whole run, and the number of test processes."""
 
+import os
 import pathlib
+import tempfile
 
 import pytest
 
-import jaxgear
+# JAX's persistent compilation cache, shared by every process of the run: the test
+# processes (pytest-xdist), the notebooks' kernels and the `jaxgear` subprocesses read
+# these variables, so a program that two of them build is compiled once. Programs that
+# compile in under a second are not stored. The cache is keyed on the program, the
+# XLA flags and the jax version, so a stale entry is never used; JAXGEAR_TEST_CACHE=0
+# turns it off (every program compiled in every process).
+if os.environ.get("JAXGEAR_TEST_CACHE", "1") != "0":
+    _cache = os.environ.setdefault(
+        "JAX_COMPILATION_CACHE_DIR",
+        os.path.join(tempfile.gettempdir(), f"jaxgear-test-xla-{os.getuid()}"),
+    )
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+    os.environ.setdefault("JAXGEAR_CACHE_DIR", _cache)  # the CLI's own cache setting
+
+import jaxgear  # noqa: E402
 
 # one compiled loop on the CPU (set before JAX's first computation; jaxgear/_xla.py)
 jaxgear.use_recommended_xla_flags()
+
 
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
+if os.environ.get("JAXGEAR_TEST_CACHE", "1") != "0":  # (jax read the variables on import too)
+    jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
+
+
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto`` (pyproject's addopts): one test process per core, at most 2. Each
+    holds its compiled programs (a few GB at the end of the run), and the suite's
+    longest items (notebooks, the UNSW fixtures) leave little to gain beyond 2."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(2, cores))
 
 
 @pytest.fixture(scope="session")
