@@ -9,7 +9,6 @@ import pytest
 import scipy.signal
 
 import jaxgear as jg
-from jaxgear._physics.faults import ROUGHNESS_KNOTS
 from jaxgear._sim.simulate import make_plan, run, trajectory
 
 FS = 48000.0
@@ -38,26 +37,28 @@ def freqs(base):
 
 @pytest.fixture(scope="module")
 def one_second(base):
-    """Healthy, outer (centre of the load zone), inner, a pinion tooth spall, and an
-    extended inner-race fault over 1/8 of the race: one program, 1 s each."""
+    """Healthy, outer (centre of the load zone), inner and a pinion tooth spall in one
+    program, and an extended inner-race fault over 1/8 of the race on its own (stacked,
+    its roughness knots would be padded onto every member): 1 s each, slip seed 0."""
     w = jg.DEFAULT_FAULT_WIDTH
     zone = jg.load_zone_angle(base, BLOCK)
     arc = 2 * np.pi * float(base.blocks[BLOCK].geometry.r_inner) / 8
 
-    def on(f):  # same roughness shape for every member, so that they stack
+    def on(f):
         return jg.with_fault(base, BLOCK, f)
 
-    healthy = on(jg.fault("none", roughness_knots=ROUGHNESS_KNOTS))
+    healthy = on(jg.fault("none"))
     spall = eqx.tree_at(lambda r: r.meshes["mesh"].spall_depth, healthy, jnp.asarray(20e-6))
     rigs = [
         healthy,
-        on(jg.fault("outer", w["outer"], angle=zone, roughness_knots=ROUGHNESS_KNOTS)),
-        on(jg.fault("inner", w["inner"], roughness_knots=ROUGHNESS_KNOTS)),
+        on(jg.fault("outer", w["outer"], angle=zone)),
+        on(jg.fault("inner", w["inner"])),
         spall,
-        on(jg.fault("extended_inner", arc, seed=3)),
     ]
-    names = ["none", "outer", "inner", "spall", "extended_inner"]
-    return dict(zip(names, _batch(rigs, 1.0)))
+    names = ["none", "outer", "inner", "spall"]
+    out = dict(zip(names, _batch(rigs, 1.0)))
+    out["extended_inner"] = _batch([on(jg.fault("extended_inner", arc, seed=3))], 1.0)[0]
+    return out
 
 
 @pytest.fixture(scope="module")
