@@ -156,6 +156,17 @@ def test_cli_diagnoses_in_orders(tmp_path, records, capsys):
     assert "verdict inner" in capsys.readouterr().out
 
 
+def test_cli_order_plot_is_a_figure_written_with_the_json(tmp_path, records):
+    _, x, theta = records["inner"]
+    f = tmp_path / "runup.npz"
+    _npz(f, x, theta)
+    png, js = tmp_path / "orders.png", tmp_path / "orders.json"
+    args = ["diagnose", str(f), "--bearing", "skf6205", "--tacho", "tacho_times"]
+    assert main([*args, "--plot", str(png), "--json", str(js)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and js.exists()
+    assert png.stat().st_size > 20_000  # three panels drawn, not an empty canvas
+
+
 @pytest.mark.parametrize(
     "args, message",
     [

@@ -51,7 +51,11 @@ def add_parser(sub) -> None:
     )
     g.add_argument("--whiten", action="store_true", help="cepstrum pre-whitening only")
     g.add_argument("--json", help="write the diagnosis as JSON")
-    g.add_argument("--plot", help="write the kurtogram / PSD / SES figure")
+    g.add_argument(
+        "--plot",
+        help="write the kurtogram / PSD / SES figure (with --tacho / --speed-profile: the "
+        "speed, the order-domain SES and the time-domain SES)",
+    )
     g.set_defaults(handler=run)
 
 
@@ -213,10 +217,6 @@ def _run_orders(a, rec, geometry) -> None:
     from ..diagnostics._loaders import AtomicOutputs
     from ..diagnostics._order_verdict import diagnose_orders
 
-    if a.plot:
-        import jaxgear as jg
-
-        raise jg.ParameterError("--plot is not available with --tacho / --speed-profile yet")
     angle, keep, source = _angle(a, rec)
     # the bearing's speed per revolution of the tracked (reference) shaft
     block = rec.meta.get("fault", {}).get("block")
@@ -239,3 +239,21 @@ def _run_orders(a, rec, geometry) -> None:
             text = json.dumps(out, indent=1, allow_nan=False)
             with open(outputs.temp(a.json), "w", encoding="utf-8") as fh:
                 fh.write(text)
+        if a.plot:
+            from ..diagnostics._plot import plot_order_diagnosis
+
+            plot_order_diagnosis(
+                rec.signal[keep],
+                rec.fs,
+                angle,
+                d,
+                outputs.temp(a.plot),
+                title=f"{a.file}: tracked shaft speed ({_source_text(source)})",
+                fmt=os.path.splitext(a.plot)[1].lower().lstrip("."),
+            )
+
+
+def _source_text(source: dict) -> str:
+    """'tacho NAME' or 'speed profile SPEC' for a figure's title."""
+    (kind, value), = source.items()
+    return f"{kind.replace('_', ' ')} {value}"

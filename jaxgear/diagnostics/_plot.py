@@ -158,3 +158,69 @@ def plot_psd_comparison(a, b, fs: float, path: str, labels=("a", "b"), nperseg: 
     ax[1].set(xlabel="frequency [kHz]", ylabel=f"{labels[1]} - {labels[0]} [dB]")
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_order_diagnosis(
+    x,
+    fs: float,
+    angle,
+    diagnosis,
+    path: str,
+    title: str = "",
+    fmt: str | None = None,
+):
+    """Save a 3-panel figure of an order-domain diagnosis (`diagnose_orders`): the
+    shaft speed over the record (from ``angle``), the order-domain SES of the chosen
+    band with the fault orders (fundamental solid, harmonics dotted), and the plain
+    (time-domain) SES of the same band with the fault lines at the mean speed, which
+    a changing speed smears.
+
+    Args:
+        x: acceleration at the samples ``angle`` covers [m/s^2]. fs: sample rate [Hz].
+        angle: the tracked shaft's angle at each sample [rad].
+        diagnosis: the `OrderDiagnosis` of ``x``.
+    """
+    import matplotlib.pyplot as plt
+
+    from ._orders import order_envelope_spectrum
+
+    x, angle = np.asarray(x, dtype=float), np.asarray(angle, dtype=float)
+    d = diagnosis
+    fo = d.fault_orders
+    t = np.arange(x.size) / fs
+    fig, ax = plt.subplots(3, 1, figsize=(9, 10), constrained_layout=True)
+    speed = np.gradient(angle, t) / (2 * np.pi)
+    ax[0].plot(t, speed, lw=0.8)
+    ax[0].set(xlabel="time [s]", ylabel="shaft speed [Hz]", title=title or "tracked shaft speed")
+    top = 3.3 * max(fo["bpfi"], fo["2xbsf"])
+    orders, ses = order_envelope_spectrum(x, fs, angle, d.band_hz, max_order=top + 1.0)
+    means = d.speed["mean_hz"]
+    for a, (axis, spec, unit, scale) in zip(
+        ax[1:],
+        (
+            (orders, np.asarray(ses), "order [1/rev]", 1.0),
+            (*squared_envelope_spectrum(x, fs, d.band_hz), "frequency [Hz]", means),
+        ),
+    ):
+        axis = np.asarray(axis)
+        keep = axis <= top * scale
+        a.plot(axis[keep], np.asarray(spec)[keep], lw=0.7, color="k")
+        for key, (label, color) in LINE_STYLES.items():
+            for h in (1, 2, 3):
+                if h * fo[key] <= top:
+                    a.axvline(
+                        h * fo[key] * scale,
+                        color=color,
+                        ls="-" if h == 1 else ":",
+                        lw=0.9,
+                        alpha=0.8,
+                        label=label if h == 1 else None,
+                    )
+        a.set(xlabel=unit, ylabel="squared envelope spectrum")
+        a.legend(loc="upper right", ncol=5, fontsize=8)
+    lo, hi = d.band_hz
+    ax[1].set(title=f"order-domain SES of {lo:.0f}-{hi:.0f} Hz: verdict {d.verdict} "
+              f"({d.confidence}, margin {d.margin_db:.1f} dB)")
+    ax[2].set(title=f"time-domain SES of the same band; fault lines at the mean speed "
+              f"{means:.2f} Hz")
+    _save(fig, path, fmt)
