@@ -119,8 +119,9 @@ def test_ball_records_as_the_literature_reports_them(data_dir):
 # Every shared record through the default chain (docs/diagnose_cwru.md, made by
 # benchmarks/diagnose_cwru.py): the file's label, and what the method finds where the
 # record shows another signature. 118 shows BPFO (data README). 197 (OR 0.014 @6) shows
-# an inner-race comb at 5.389x shaft with shaft sidebands, stronger than its outer-race
-# comb at 3.612x (the two sum to 9x shaft: one contact angle); 302 (fan-end OR @12) shows
+# a strong comb at 5.385x shaft, stronger than its outer-race comb at BPFO (3.587x), but
+# that comb lies on 1.5, 3 and 4.5 BPFO, nearer those than BPFI's multiples: an outer
+# series alternating in strength, so outer (`explained_combs`); 302 (fan-end OR @12) shows
 # the fan-end bearing's BPFI on FE and no BPFO. 185, 282 (ball) and 3001 show no family
 # clearly: none, never a guess.
 LABELS = {
@@ -144,7 +145,6 @@ LABELS = {
 }
 SHOWS = {
     "cwru/12k_Drive_End_B007_0_118.mat": "outer",
-    "cwru/12k_Drive_End_OR014@6_0_197.mat": "inner",
     "cwru/12k_Fan_End_OR007@12_0_302.mat": "inner",
     "cwru/12k_Drive_End_B014_0_185.mat": "none",
     "cwru/12k_Fan_End_B007_0_282.mat": "none",

@@ -19,7 +19,12 @@ Two kinds of lines are not a family's, whatever their frequency:
   in strength, which puts lines at BPFO / 2 multiples: on the SKF 6205 1.5 BPFO lies
   0.7 % from BPFI); inner, BPFI harmonics and their shaft sidebands (the load zone
   modulates an inner-race series once a turn); ball, 2xBSF harmonics with cage (FTF)
-  sidebands and BSF.
+  sidebands and BSF;
+* a whole series another family's comb accounts for (`explained_combs`): before the
+  line-by-line rule, a family whose strong fundamental and harmonics all lie on another
+  family's lines, nearer that family's kinematic lines than its own, while the other's
+  fundamental is not on its lines, counts 0 throughout (on CWRU 197, an outer-race
+  series whose 1.5, 3 and 4.5 BPFO lines outshine BPFO itself read as inner before).
 
 Family evidence: ``fundamental``, ``harmonics`` (mean of the 2nd and 3rd) and
 ``sidebands`` (inner: the better of BPFI -+ shaft; ball: of 2xBSF -+ FTF; outer: of
@@ -39,6 +44,7 @@ BALL_SLIP = 0.015  # ball and cage lines may fall this far (relative) below kine
 HARMONIC_TOL = 0.001  # relative: a harmonic lies at h f0 within this (at least one bin)
 SHARED_TOL = 0.0015  # relative: two lines this close are one line (at least 1.5 bins)
 SHAFT_LOBE = 1.5  # bins: a shaft line off the bin grid leaks into the bins beside it
+COMB_MIN_DB = 6.0  # a comb line this far above the SES floor is a line, not noise
 FAMILIES = {"outer": "bpfo", "inner": "bpfi", "ball": "2xbsf"}
 SIDE = {"outer": "ftf", "inner": "shaft", "ball": "ftf"}
 
@@ -163,15 +169,65 @@ def _family_comb(lines: dict, family: str, ff: dict, top: float) -> np.ndarray:
     return out[(out > 0) & (out < top)]
 
 
+def _on_comb(g: float, comb: np.ndarray, f0: float, df: float) -> bool:
+    """Whether ``g`` [Hz] lies on a line of ``comb``, built on a fundamental ``f0``
+    measured to a bin: `SHARED_TOL` plus the fundamental's bin error, relative."""
+    return bool(np.any(np.abs(comb - g) <= max(1.5 * df, (SHARED_TOL + df / f0) * g)))
+
+
+def explained_combs(lines: dict, ff: dict, df: float) -> dict:
+    """Families whose whole series is another family's (module notes): family ->
+    the family explaining it.
+
+    A family is explained by ``other`` when each of its fundamental and harmonics
+    that stands `COMB_MIN_DB` above the floor (at least two) lies on ``other``'s
+    measured lines and nearer one of ``other``'s kinematic lines than its own
+    kinematic harmonic (the speed is refined, so kinematics is a sharp reference),
+    ``other``'s fundamental stands `COMB_MIN_DB` or more, and ``other``'s fundamental
+    is not on the family's lines: the one comb accounts for both series, the other
+    does not (an outer-race series alternating in strength puts lines at 1.5, 3 and
+    4.5 BPFO, which on the SKF 6205 are 0.7 % from BPFI and its harmonics)."""
+    top = max(v["peak_hz"] for v in lines.values()) * 2
+    combs = {fam: _family_comb(lines, fam, ff, top) for fam in FAMILIES}
+    f0 = {fam: lines[name]["peak_hz"] for fam, name in FAMILIES.items()}
+    out = {}
+    for fam, name in FAMILIES.items():
+        own = [lines.get(name if h == 1 else f"{h}x{name}") for h in range(1, HARMONICS + 1)]
+        strong = [ln["peak_hz"] for ln in own if ln is not None and ln["db"] >= COMB_MIN_DB]
+        if len(strong) < 2 or own[0]["db"] < COMB_MIN_DB:
+            continue
+        own_kin = [h * ff[name] for h in range(1, HARMONICS + 1)]
+        for other, oname in FAMILIES.items():
+            if other == fam or lines[oname]["db"] < COMB_MIN_DB:
+                continue
+            kin = _family_comb({oname: {"peak_hz": ff[oname]}}, other, ff, top)
+            covered = all(
+                _on_comb(g, combs[other], f0[other], df)
+                and np.min(np.abs(kin - g)) < np.min(np.abs(np.array(own_kin) - g))
+                for g in strong
+            )
+            if covered and not _on_comb(f0[other], combs[fam], f0[fam], df):
+                out[fam] = other
+                break
+    return out
+
+
 def attribute_shared(lines: dict, ff: dict, df: float) -> None:
-    """Mark ``explained_by`` on each family line lying on a line of a family whose
+    """Mark ``explained_by`` on each line of a family whose series another explains
+    (`explained_combs`), then on each family line lying on a line of a family whose
     fundamental is stronger (module notes); in place."""
+    whole = explained_combs(lines, ff, df)
     fund = {fam: lines[name]["db"] for fam, name in FAMILIES.items()}
+    for fam in whole:  # its fundamental counts for nothing when claiming lines
+        fund[fam] = -np.inf
     top = max(v["peak_hz"] for v in lines.values()) * 2
     combs = {fam: _family_comb(lines, fam, ff, top) for fam in FAMILIES}
     for line in lines.values():
         fam = line.get("family")
         if fam is None:
+            continue
+        if fam in whole:
+            line["explained_by"] = whole[fam]
             continue
         g = line["peak_hz"]
         tol = max(1.5 * df, SHARED_TOL * g)
