@@ -3,8 +3,11 @@ parsed from the file names, one fixed method (the default chain): per record the
 verdict, its confidence and margin, route and band, speed source, and a per-category
 table (dataset x end x fault@position x size x load), as JSON and markdown.
 
-    python benchmarks/diagnose_cwru.py --records ../shared/data/cwru ../shared/data/mfpt \\
+    python benchmarks/diagnose_cwru.py --records ../shared/data \\
         --json docs/diagnose_cwru.json --markdown docs/diagnose_cwru.md
+
+Folders are searched recursively. ``--routes raw,drs,cpw`` runs another chain of
+`jaxgear.diagnostics.ALL_ROUTES` (e.g. with the discrete/random separation) for comparison.
 
 Names as the CWRU archive mirrors spell them (e.g. yyxyz/CaseWesternReserveUniversityData):
 ``<12k|48k>_<Drive|Fan>_End_<IR|OR|B><size>[@pos]_<load>_<record>.mat`` and
@@ -54,11 +57,12 @@ def label(name: str) -> dict | None:
     return None
 
 
-def run(paths) -> list[dict]:
+def run(paths, routes=None) -> list[dict]:
     import jaxgear as jg
     from jaxgear.diagnostics import CWRU_SPEED_RANGE_RPM, load
 
     speed_range = tuple(r / 60.0 for r in CWRU_SPEED_RANGE_RPM)
+    opts = {} if routes is None else {"routes": tuple(routes)}
     rows = []
     for p in paths:
         lab = label(p.name)
@@ -69,7 +73,7 @@ def run(paths) -> list[dict]:
         bearing = "mfpt" if lab["dataset"] == "mfpt" else ("skf6203" if fe else "skf6205")
         t = time.perf_counter()
         d = jg.diagnose(rec.signal, rec.fs, jg.bearing(bearing), rec.shaft_hz,
-                        speed_range=speed_range)  # fmt: skip
+                        speed_range=speed_range, **opts)  # fmt: skip
         rows.append(
             {
                 "file": p.name,
@@ -139,13 +143,16 @@ def main(argv=None) -> int:
     ap.add_argument("--records", nargs="+", required=True, help="folders of .mat records")
     ap.add_argument("--json", help="write the rows and the category table as JSON")
     ap.add_argument("--markdown", help="write the markdown tables")
+    ap.add_argument("--routes", help="comma-separated routes (default: the default chain)")
     a = ap.parse_args(argv)
-    paths = sorted(p for d in a.records for p in pathlib.Path(d).glob("*.mat"))
-    rows = run(paths)
+    paths = sorted({p for d in a.records for p in pathlib.Path(d).rglob("*.mat")})
+    routes = a.routes.split(",") if a.routes else None
+    rows = run(paths, routes)
     text = markdown(rows)
     print(text)
     if a.json:
-        out = {"method": "jaxgear.diagnose default chain", "rows": rows,
+        method = "jaxgear.diagnose " + (f"routes {a.routes}" if routes else "default chain")
+        out = {"method": method, "rows": rows,
                "categories": categories(rows)}  # fmt: skip
         pathlib.Path(a.json).write_text(json.dumps(out, indent=1, allow_nan=False) + "\n")
     if a.markdown:

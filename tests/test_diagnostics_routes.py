@@ -61,3 +61,44 @@ def test_a_true_inner_series_is_never_explained_by_noise():
     lines = measure(f, s, ff, SHAFT)
     assert explained_combs(lines, ff, f[1]) == {}
     assert max(family_scores(lines), key=family_scores(lines).get) == "inner"
+
+
+def test_remove_discrete_takes_out_lines_and_keeps_the_random_part():
+    # oracle: shaft-like harmonics 30 dB above white noise; the separation brings each
+    # line down to the noise's level and leaves the noise's power as it was
+    from jaxgear.diagnostics import remove_discrete
+
+    fs, n = 12000.0, 2**16
+    rng = np.random.default_rng(3)
+    t = np.arange(n) / fs
+    noise = rng.normal(size=n)
+    hz = [k * fs / n * 160 for k in (1, 2, 3, 7)]  # on the bin grid: one bin each
+    lines = sum(30 * np.cos(2 * np.pi * f * t + k) for k, f in enumerate(hz))
+    y = remove_discrete(noise + lines, fs)
+    spec_y, spec_n = np.abs(np.fft.rfft(y)), np.abs(np.fft.rfft(noise))
+    for f in hz:
+        k = int(round(f * n / fs))
+        assert spec_y[k] < 3 * np.median(spec_n[k - 50 : k + 50])  # down to the floor
+    assert abs(np.var(y) / np.var(noise) - 1) < 0.05
+    assert y.shape == (n,) and np.all(np.isfinite(y))
+
+
+def test_drs_route_keeps_a_bearing_series_under_strong_shaft_lines():
+    # an outer-race impact series under shaft harmonics 20x its rms: drs still reads
+    # outer, and the route is reported
+    from jaxgear.diagnostics import diagnose
+
+    fs, n = 12000.0, 120000
+    rng = np.random.default_rng(4)
+    g = jg.bearing("skf6205")
+    bpfo = float(jg.fault_frequencies(g, SHAFT).as_dict()["bpfo"])
+    t = np.arange(n) / fs
+    ring = np.exp(-t[:300] * 2 * np.pi * 3000 * 0.03) * np.sin(2 * np.pi * 3000 * t[:300])
+    x = np.zeros(n)
+    for t0 in np.arange(0, n / fs - 0.05, 1 / bpfo):
+        i = int(t0 * fs * (1 + 0.002 * rng.normal()))
+        x[i : i + 300] += ring
+    x = x + 0.5 * np.std(x) * rng.normal(size=n)
+    x = x + sum(20 * np.std(x) * np.cos(2 * np.pi * h * SHAFT * t) for h in range(1, 6))
+    d = diagnose(x, fs, g, SHAFT, estimate_speed=False, routes=("drs",))
+    assert d.route == "drs" and d.verdict == "outer", (d.scores, d.band_hz)

@@ -30,12 +30,14 @@ from ._orders import track_speed as track_speed
 from ._plot import plot_diagnosis as plot_diagnosis
 from ._plot import plot_psd_comparison as plot_psd_comparison
 from ._plot import plot_signal as plot_signal
+from ._separation import remove_discrete as remove_discrete
 from ._spectra import bandpass as bandpass
 from ._spectra import line_db as line_db
 from ._spectra import squared_envelope_spectrum as squared_envelope_spectrum
 from ._spectra import welch_psd as welch_psd
 from ._speed import CWRU_SPEED_RANGE_RPM as CWRU_SPEED_RANGE_RPM
 from ._speed import estimate_speed_range as estimate_speed_range
+from ._verdict import ALL_ROUTES as ALL_ROUTES
 from ._verdict import FAMILIES as FAMILIES
 from ._verdict import ROUTES as ROUTES
 from ._verdict import Diagnosis as Diagnosis

@@ -8,7 +8,11 @@ families' lines kept out, shaft sidebands for inner, cage sidebands for ball).
 
 One fixed method, in `ROUTES` order: the record as it is (``raw``), then, only if no band
 of it shows a fault, the record after cepstrum pre-whitening (``cpw``: it removes the
-discrete lines that can mask a weak bearing series). Within a route the kurtogram's
+discrete lines that can mask a weak bearing series). An optional route, ``drs``
+(`remove_discrete`: the record's discrete lines cut to the random level beside them, a
+frequency-domain discrete/random separation), is not in the default chain: on the shared
+records it lifts one ball record (185) just over `VERDICT_DB` but shows a BPFO-like comb
+in the healthy record 97 (docs/diagnose_cwru.md). Within a route the kurtogram's
 `TOP_BANDS` most impulsive bands are tried, most impulsive first, and the first that
 shows a fault decides (impulsiveness can come from sources other than the bearing). A
 band shows a fault when the best family scores at least `VERDICT_DB` and leads the
@@ -41,6 +45,7 @@ from ._evidence import FAMILIES as FAMILIES
 from ._evidence import family_evidence as family_evidence
 from ._evidence import family_scores, measure
 from ._kurtogram import envelope_kurtosis, kurtogram
+from ._separation import remove_discrete
 from ._spectra import squared_envelope_spectrum
 from ._speed import _positive
 from ._speed import estimate_shaft_speed as estimate_shaft_speed
@@ -51,7 +56,8 @@ MIN_MARGIN_DB = 3.0  # a lead under this is a guess between families: not a verd
 CLEAR_DB = 15.0  # "clear": the level the data README counts as a clear line
 CLEAR_MARGIN_DB = 6.0
 TOP_BANDS = 3
-ROUTES = ("raw", "cpw")
+ROUTES = ("raw", "cpw")  # the default chain
+ALL_ROUTES = ("raw", "cpw", "drs")  # drs: discrete/random separation (`_separation`)
 MIN_DURATION = 0.5  # s: SES bins of 2 Hz or finer, so each line's +-10 Hz has >= 7 bins
 MIN_SAMPLES = 2048  # the kurtogram's narrowest bands (fs/128) hold >= 16 samples
 MIN_BAND_HZ = 600.0  # narrowest envelope band the kurtogram may choose
@@ -149,13 +155,18 @@ def score_lines(
     return (lines, scores, *_decide(scores))
 
 
-def route_signal(x, route: str) -> np.ndarray:
-    """The record as a route sees it: ``raw``, or ``cpw`` (cepstrum pre-whitening)."""
+def route_signal(x, route: str, fs: float | None = None) -> np.ndarray:
+    """The record as a route sees it: ``raw``, ``cpw`` (cepstrum pre-whitening) or
+    ``drs`` (its discrete lines taken out, `remove_discrete`; needs ``fs``)."""
     if route == "raw":
         return np.asarray(x, dtype=float)
     if route == "cpw":
         return prewhiten(x)
-    raise ParameterError(f"unknown route {route!r}; expected one of {', '.join(ROUTES)}")
+    if route == "drs" and fs is not None:
+        return remove_discrete(x, fs)
+    raise ParameterError(
+        f"unknown route {route!r} (or drs without fs); expected one of {', '.join(ALL_ROUTES)}"
+    )
 
 
 def _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range):
@@ -196,14 +207,14 @@ def diagnose(
         band: envelope band [Hz]; default the kurtogram's choice among bands at least
             max(600 Hz, 3x the highest fault line) wide.
         whiten: cepstrum pre-whitening only (the same as ``routes=("cpw",)``).
-        routes: the routes tried in order (module notes), from `ROUTES`.
+        routes: the routes tried in order (module notes), from `ALL_ROUTES`.
     """
     x = np.asarray(x, dtype=float)
     fs = _positive(fs, "fs (the sample rate)")
     speed, speed_info = _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range)
     routes = ("cpw",) if whiten else tuple(routes)
-    if not routes or any(r not in ROUTES for r in routes):
-        raise ParameterError(f"routes must be some of {', '.join(ROUTES)}, got {routes!r}")
+    if not routes or any(r not in ALL_ROUTES for r in routes):
+        raise ParameterError(f"routes must be some of {', '.join(ALL_ROUTES)}, got {routes!r}")
     ff = fault_frequencies(geometry, speed).as_dict()
     min_bw = max(MIN_BAND_HZ, 3 * max(float(ff["bpfi"]), float(ff["2xbsf"]), float(ff["bpfo"])))
     if band is not None:
@@ -212,7 +223,7 @@ def diagnose(
             raise ParameterError(f"band must satisfy 0 <= low < high <= fs/2, got {band!r}")
     tried, first, chosen = [], None, None
     for route in routes:
-        y = route_signal(x, route)
+        y = route_signal(x, route, fs)
         if band is not None:
             spec = np.fft.fft(y - y.mean())
             k = np.arange(int(np.ceil(lo * y.size / fs)), int(np.floor(hi * y.size / fs)) + 1)
