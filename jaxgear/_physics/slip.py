@@ -18,6 +18,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .rng import draws
+
 N_KNOTS = 128
 KNOTS_PER_REV = 2
 
@@ -30,7 +32,8 @@ class SlipPattern(eqx.Module):
 
 def draw_slip(key, n_balls: int) -> SlipPattern:
     """Draw a slip pattern; the same key gives the same pattern, bit for bit."""
-    return SlipPattern(knots=jax.random.uniform(key, (N_KNOTS, n_balls)) - 0.5)
+    with draws():
+        return SlipPattern(knots=jax.random.uniform(key, (N_KNOTS, n_balls)) - 0.5)
 
 
 def padded_knots(pattern: SlipPattern) -> Float[Array, "knots+3 balls"]:
