@@ -93,6 +93,7 @@ from .dataset import load_spec as load_dataset_spec
 from .dataset import open_dataset as open_dataset
 from .dataset import parse_spec as parse_dataset_spec
 from .dataset import sample_rig as sample_rig
+from .dataset import sample_tacho as sample_tacho
 from .dataset import verify_dataset as verify_dataset
 from .diagnostics import Diagnosis as Diagnosis
 from .diagnostics import Recording as Recording

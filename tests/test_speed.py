@@ -318,3 +318,27 @@ def test_dataset_profile_key_errors(tables, message):
     head = '[dataset]\nrig = "cwru"\nduration = 0.01\nfs = 12000.0\nn_samples = 2\n'
     with pytest.raises(jg.ParameterError, match=message):
         D.parse_spec(head + tables.replace("[set]", "[set]\nspeed = 28.0", 1))
+
+
+def test_dataset_tacho_follows_each_samples_profile():
+    """sample_tacho: the pulses of a ramped sample are whole turns of the closed-form
+    angle (pulse k at 2 pi (k0 + k)), their count is the profile's integral, and the
+    channel is the one `simulate` saves for the sample's rig."""
+    import jaxgear.dataset as D
+
+    text = PROFILE_SPEC.replace("duration = 0.01", "duration = 0.5")
+    spec = D.parse_spec(text.replace("ramp_time = [0.005, 0.01]", "ramp_time = [0.25, 0.5]"))
+    t = np.arange(spec.layout.plan.n_out) / spec.fs
+    for i in (0, 3):  # constant, and 28 -> 42 Hz over 0.5 s (nothing is simulated)
+        angle, pulses = jg.sample_tacho(spec, i)
+        assert angle.shape == t.shape and np.all(np.diff(angle) > 0)
+        rig = jg.sample_rig(spec, i)
+        hz, prof = float(rig.operating.shaft_hz), rig.operating.speed
+        t0 = spec.layout.plan.n_settle * spec.layout.dt  # model time of the first sample
+        theta = np.asarray(jg.shaft_angle(hz, prof, t0 + pulses, t0))
+        np.testing.assert_allclose(theta / (2 * np.pi), np.round(theta / (2 * np.pi)), atol=1e-9)
+        ends = t0 + np.array([0.0, t[-1] + 1 / spec.fs])
+        turns = np.floor(np.asarray(jg.shaft_angle(hz, prof, ends, t0)) / (2 * np.pi))
+        assert len(pulses) == int(turns[1] - turns[0]) >= 13
+        want = np.asarray(jg.shaft_angle(hz, prof, t0 + t, t0))
+        np.testing.assert_allclose(angle, want, rtol=1e-12)

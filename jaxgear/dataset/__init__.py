@@ -34,3 +34,4 @@ from ._spec import parse_spec as parse_spec
 from ._store import VerifyReport as VerifyReport
 from ._store import verify_dataset as verify_dataset
 from ._table import sample_rig as sample_rig
+from ._table import sample_tacho as sample_tacho

@@ -30,6 +30,7 @@ from .._sim.simulate import (
     draw_slips,
     make_plan,
     static_equilibrium,
+    tacho_channel,
 )
 from ._spec import DEFAULT_SEED_RANGE, DatasetSpec, _as_spec, _load_path
 
@@ -328,6 +329,20 @@ def sample_rig(spec: DatasetSpec | str, index: int) -> Rig:
         rig = _apply(lay.base, leaves)
         auto = tuple(b for b in lay.auto_angle if np.isnan(leaves[f"blocks.{b}.fault.angle"]).any())
         return _load_zone_jit(rig, auto) if auto else rig
+
+
+def sample_tacho(spec: DatasetSpec | str, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """The tacho channel of sample ``index``: (shaft angle [rad] at each sample of the
+    store's ``time`` axis, once-per-revolution pulse times [s] on that axis), exactly
+    as `jaxgear.simulate` saves them with the signal (``Signal.shaft_angle``,
+    ``Signal.tacho``). They are the closed-form integral of the sample's speed profile,
+    which the spec fixes: the store keeps its spec, not these arrays, and nothing is
+    simulated here.
+    """
+    spec, _ = _as_spec(spec)
+    lay = spec.layout
+    rig = sample_rig(spec, index)
+    return tacho_channel(rig, lay.plan.n_out, spec.fs, lay.plan.n_settle * lay.dt)
 
 
 @eqx.filter_jit
