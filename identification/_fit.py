@@ -59,7 +59,7 @@ from jaxgear import (
 
 from ._loop import _run
 from ._losses import SpectralTarget
-from ._problem import _keys, _loss, _prior_part, _Problem, _record_losses, _residuals_and_jacobian
+from ._problem import _keys, _loss, _prior_part, _Problem, _residuals_and_jacobian
 from ._result import AGREE_STD, IDENTIFIED_STD, UNCONSTRAINED_STD, FitResult, _covariance
 from ._space import ParamSpace, split_record
 
@@ -236,7 +236,7 @@ def fit(
     theta0 = space.clip(theta0)
     problem = _Problem(rigs, theta0, space, targets, tuple(plans), tuple(dts), prior_std)
 
-    initial_loss, ok0 = _loss(problem, theta0, fixed)
+    initial_loss, ok0, initial_records = _loss(problem, theta0, fixed)
     if not bool(ok0) or not np.isfinite(float(initial_loss)):
         raise SimulationError("the starting rig does not simulate (non-finite or failed solve)")
     initial_loss = float(initial_loss) - _prior_part(problem, theta0)
@@ -368,8 +368,8 @@ def fit(
     per_record = {}
     if len(targets) > 1:
         per_record = {
-            "initial": [float(v) for v in _record_losses(problem, theta0, fixed)],
-            "final": [float(v) for v in _record_losses(problem, theta, fixed)],
+            "initial": [float(v) for v in initial_records],
+            "final": [float(v) for v in _loss(problem, theta, fixed)[2]],
         }
     message = ("converged: " if main["converged"] else "not converged: ") + main["reason"]
     return FitResult(

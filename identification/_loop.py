@@ -276,7 +276,7 @@ def _run(
             for _ in range(12):  # raise the damping until a step lowers the loss
                 a = jtj + lam * np.diag(np.maximum(np.diag(jtj), 1e-12 * np.trace(jtj)))
                 trial = space.clip(theta - np.linalg.solve(a, g))
-                new, ok_t = _loss(problem, trial, fixed)
+                new, ok_t, _ = _loss(problem, trial, fixed)
                 evals += 1
                 new = float(new)
                 if bool(ok_t) and np.isfinite(new) and new < value:

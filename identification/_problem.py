@@ -55,34 +55,35 @@ class _Problem(eqx.Module):
         acc, ok = jax.vmap(sim)(keys)
         return acc[..., 0], jnp.all(ok)
 
-    def residuals(self, theta, keys, adjoint=None):
-        """Spectral residuals of every record, then the prior's (`fit`, ``prior_std``)."""
+    def _parts(self, theta, keys, adjoint=None):
+        """(spectral residuals of each record, the prior's residuals or None, ok)."""
         parts, ok = [], jnp.asarray(True)
         for k, target in enumerate(self.targets):
             x, ok_k = self.signals(theta, keys, adjoint, record=k)
             parts.append(residuals(x, target))
             ok = ok & ok_k
+        prior = None
         if math.isfinite(self.prior_std):
             w = math.sqrt(HANN_ENBW / self.n_residuals) / self.prior_std
-            parts.append(w * (theta - self.prior_mean))
-        return jnp.concatenate(parts), ok
+            prior = w * (theta - self.prior_mean)
+        return parts, prior, ok
 
-    def record_losses(self, theta, keys):
-        """Spectral loss of each record [dB^2] (no prior)."""
-        out = []
-        for k, target in enumerate(self.targets):
-            x, _ = self.signals(theta, keys, record=k)
-            out.append(jnp.sum(residuals(x, target) ** 2))
-        return jnp.stack(out)
+    def residuals(self, theta, keys, adjoint=None):
+        """Spectral residuals of every record, then the prior's (`fit`, ``prior_std``)."""
+        parts, prior, ok = self._parts(theta, keys, adjoint)
+        return jnp.concatenate(parts + ([] if prior is None else [prior])), ok
+
+    def losses(self, theta, keys):
+        """(loss with the prior, ok, spectral loss of each record [dB^2] without it):
+        one program gives the fit's objective and the report's per-record losses."""
+        parts, prior, ok = self._parts(theta, keys)
+        per_record = jnp.stack([jnp.sum(r**2) for r in parts])
+        total = jnp.sum(per_record) + (0.0 if prior is None else jnp.sum(prior**2))
+        return total, ok, per_record
 
     def loss(self, theta, keys):
         r, ok = self.residuals(theta, keys)
         return jnp.sum(r**2), ok
-
-
-@eqx.filter_jit
-def _record_losses(problem: _Problem, theta, keys):
-    return problem.record_losses(theta, keys)
 
 
 @eqx.filter_jit
@@ -93,7 +94,8 @@ def _value_and_grad(problem: _Problem, theta, keys):
 
 @eqx.filter_jit
 def _loss(problem: _Problem, theta, keys):
-    return problem.loss(theta, keys)
+    """(loss, ok, per-record spectral losses): see `_Problem.losses`."""
+    return problem.losses(theta, keys)
 
 
 @eqx.filter_jit
