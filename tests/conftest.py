@@ -56,3 +56,29 @@ def data_dir():
     """../shared/data beside the repository; absent data is a failure, never a skip."""
     assert DATA.is_dir(), f"measured data not found at {DATA}"
     return DATA
+
+
+#: Files whose tests take minutes (mostly compilation), started first so that the two
+#: test processes finish together instead of one running a long file at the end
+#: (measured with ``--durations``; the order of everything else is kept).
+_LONG_FIRST = (
+    "test_identification_unsw.py",
+    "03_fit_to_a_test_rig.ipynb",
+    "test_identification_multi.py",
+    "02_fault_types_and_sizes.ipynb",
+    "test_identification.py",
+    "test_unsw.py",
+    "01_paper_ball_fault.ipynb",
+    "test_dataset.py",
+    "04_monte_carlo_dataset.ipynb",
+    "test_readme_examples.py",
+    "05_sim_to_real.ipynb",
+    "test_sim2real.py",
+    "test_unsw_linear.py",
+    "06_run_up.ipynb",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(_LONG_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from fit_support import BAND, DT, DUR, FS, NPERSEG, SEEDS, _check_recovery, _perturbed
 
 import identification as idf
 import jaxgear as jg
@@ -23,38 +24,6 @@ from identification import _fit, _loop, with_excitation
 from identification import _problem as P
 from jaxgear._params import get_path, load_config
 from jaxgear._physics.excitation import draw_excitation, excitation_force
-
-FS = 48000.0
-BAND = (500.0, 20000.0)
-NPERSEG = 512
-DUR, SEEDS = 0.1, 4  # simulated seconds per seed, seeds per step (CI-sized)
-# CI-sized step, used for the "measured" signal and the fit alike: at 5.2 us the
-# healthy-with-excitation PSD in the band is within 0.01 dB of the default step's
-# (measured on 0.2 s, CWRU and UNSW), at a third of the cost.
-DT = 6e-6
-TOL = {"stiffness": 0.03, "damping": 0.10, "other": 0.10}  # the issue's criteria
-
-
-def _perturbed(rig, paths, seed):
-    """Starting values: each true value times a random factor in [0.5, 2]."""
-    rng = np.random.default_rng(seed)
-    true = np.array([float(np.asarray(get_path(rig, p))) for p in paths])
-    return true, true * np.exp(rng.uniform(np.log(0.5), np.log(2.0), len(paths)))
-
-
-def _check_recovery(res, true):
-    """Every parameter the data constrain to the precision asked (Laplace std below half
-    the tolerance: the tolerance is 2 sigma) is recovered within the tolerance; returns
-    their paths."""
-    ident = []
-    for i, p in enumerate(res.paths):
-        tol = TOL[idf._space.kind_of(p)]
-        if res.rel_std[i] < tol / 2:
-            ident.append(p)
-            err = abs(res.fitted[i] / true[i] - 1)
-            assert err < tol, (p, res.fitted[i] / true[i], res.rel_std[i])
-    return set(ident)
-
 
 # --- cheap checks ----------------------------------------------------------------
 
@@ -265,37 +234,6 @@ def test_nan_guard_rejects_steps_and_shrinks_the_rate(cwru_case, monkeypatch, ca
     np.testing.assert_allclose(res.fitted, start, rtol=1e-12)  # nothing moved
     assert "rejected, rate x0.5" in capsys.readouterr().err
     assert res.status == ["not computed"] * space.size and np.isfinite(res.final_loss)
-
-
-def test_lm_recovers_known_unsw_parameters():
-    """The 34-DOF gearbox: the sensor block's resonator, a casing mode and the level."""
-    fs = 50000.0
-    rig = with_excitation(jg.rig("unsw"), 20000.0, 1e-2)
-    sig = jg.simulate(rig, duration=0.5, fs=fs, dt=DT, seed=202, noise_std=1e-3, noise_seed=3)
-    target = idf.make_target(sig.accel, fs, band=BAND, nperseg=NPERSEG, noise_std=1e-3)
-    paths = [
-        "blocks.out_a.res_k",
-        "blocks.out_a.res_c",
-        "links.casing_1_ground.k",
-        "operating.force_psd",
-    ]
-    space = idf.param_space(rig, paths)
-    true, start = _perturbed(rig, paths, seed=8)
-    res = idf.fit(
-        rig,
-        target,
-        space=space,
-        start=start,
-        method="lm",
-        steps=6,
-        duration=DUR,
-        dt=DT,
-        seeds=2,  # the gearbox costs twice the CWRU rig per step
-        progress=False,
-    )
-    ident = _check_recovery(res, true)
-    assert {"blocks.out_a.res_k", "operating.force_psd"} <= ident
-    assert res.final_loss < 0.2 * res.initial_loss
 
 
 # --- convergence reporting, status rules, restarts (CI-sized: 0.03 s per seed) -------
