@@ -28,7 +28,6 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .rng import draws
 from .slip import catmull_rom
 
 #: Knots per shortest period of the band (h = 1 / (KNOTS_PER_PERIOD force_band)).
@@ -56,8 +55,7 @@ def draw_excitation(key, force_psd, force_band: float, t_end: float, n_blocks: i
         return None
     h = 1.0 / (KNOTS_PER_PERIOD * force_band)
     n = int(math.ceil(t_end / h)) + 4
-    with draws():
-        knots = jax.random.normal(key, (n, n_blocks, 2))
+    knots = jax.random.normal(key, (n, n_blocks, 2))
     return Excitation(knots=knots, scale=jnp.sqrt(force_psd / (2.0 * h)), spacing=h)
 
 

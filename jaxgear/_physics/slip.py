@@ -18,8 +18,6 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .rng import draws
-
 N_KNOTS = 128
 KNOTS_PER_REV = 2
 
@@ -32,8 +30,7 @@ class SlipPattern(eqx.Module):
 
 def draw_slip(key, n_balls: int) -> SlipPattern:
     """Draw a slip pattern; the same key gives the same pattern, bit for bit."""
-    with draws():
-        return SlipPattern(knots=jax.random.uniform(key, (N_KNOTS, n_balls)) - 0.5)
+    return SlipPattern(knots=jax.random.uniform(key, (N_KNOTS, n_balls)) - 0.5)
 
 
 def padded_knots(pattern: SlipPattern) -> Float[Array, "knots+3 balls"]:

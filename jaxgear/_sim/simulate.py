@@ -23,7 +23,6 @@ from .._errors import ParameterError, SimulationError
 from .._model.compiled import Model, build_model
 from .._model.rig import Rig, dof_index, validate_rig
 from .._physics.excitation import draw_excitation
-from .._physics.rng import draws
 from .._physics.slip import SlipPattern, draw_slip
 from .._physics.speed import shaft_angle, tacho_times
 from .sensor_path import read_channels, saved_dofs
@@ -113,8 +112,7 @@ def _stepped_field(tau, y, args):
 
 def draw_slips(rig: Rig, key) -> dict[str, SlipPattern]:
     """Slip patterns of every bearing from one key (blocks in the rig's sorted order)."""
-    with draws():
-        keys = jax.random.split(key, len(rig.blocks))
+    keys = jax.random.split(key, len(rig.blocks))
     return {
         name: draw_slip(k, b.geometry.n_balls) for (name, b), k in zip(rig.blocks.items(), keys)
     }
