@@ -37,18 +37,16 @@ from .._errors import ParameterError
 from .._physics.geometry import BearingGeometry
 from .._physics.kinematics import fault_frequencies
 from ._evidence import family_evidence, family_scores, measure
-from ._kurtogram import envelope_kurtosis, kurtogram
 from ._orders import angle_from_tacho, order_envelope_spectrum
 from ._speed import _positive
 from ._verdict import (
-    CLEAR_DB,
-    CLEAR_MARGIN_DB,
+    ALL_ROUTES,
     MIN_BAND_HZ,
     MIN_SAMPLES,
     ROUTES,
-    TOP_BANDS,
     _decide,
-    route_signal,
+    confidence_of,
+    search_bands,
 )
 
 #: Fewest whole shaft revolutions an order diagnosis accepts: the local-median window
@@ -243,43 +241,20 @@ def diagnose_orders(
     f_ref = float((angle[-1] - angle[0]) / (2 * np.pi) / ((x.size - 1) / fs))
     ff = {k: v * f_ref for k, v in ff_order.items()}
     routes = ("cpw",) if whiten else tuple(routes)
-    if not routes or any(r not in ROUTES for r in routes):
-        raise ParameterError(f"routes must be some of {', '.join(ROUTES)}, got {routes!r}")
-    if band is not None:
-        lo, hi = (float(b) for b in band)
-        if not (0 <= lo < hi <= fs / 2):
-            raise ParameterError(f"band must satisfy 0 <= low < high <= fs/2, got {band!r}")
+    if not routes or any(r not in ALL_ROUTES for r in routes):
+        raise ParameterError(f"routes must be some of {', '.join(ALL_ROUTES)}, got {routes!r}")
     max_order = ORDER_HEADROOM * top_order
-    tried, first, chosen = [], None, None
-    for route in routes:
-        y = route_signal(x, route)
-        if band is not None:
-            spec = np.fft.fft(y - y.mean())
-            k = np.arange(int(np.ceil(lo * y.size / fs)), int(np.floor(hi * y.size / fs)) + 1)
-            kurt = envelope_kurtosis(spec[k])
-            candidates = [((lo, hi), kurt if np.isfinite(kurt) else 0.0)]
-        else:
-            candidates = kurtogram(y, fs, max_level=max_level, min_bandwidth=min_bw).top(TOP_BANDS)
-        for b, kurt in candidates:
-            b = (max(b[0], 1.0), b[1])
-            orders, ses = order_envelope_spectrum(y, fs, angle, b, max_order=max_order)
-            res = float(orders[1] - orders[0])  # 1 / whole revolutions
-            lines = measure(orders * f_ref, ses, ff, ff["shaft"])
-            scores = family_scores(lines)
-            verdict, margin = _decide(scores)
-            result = (route, b, float(kurt), lines, scores, verdict, margin, res)
-            first = first or result
-            tried.append({"route": route, "band_hz": [round(b[0], 1), round(b[1], 1)],
-                          "kurtosis": round(float(kurt), 3), "scores": scores})  # fmt: skip
-            if verdict != "none":
-                chosen = result
-                break
-        if chosen:
-            break
-    route, b, kurt, lines, scores, verdict, margin, res = chosen or first
-    confidence = "none" if verdict == "none" else "weak"
-    if verdict != "none" and max(scores.values()) >= CLEAR_DB and margin >= CLEAR_MARGIN_DB:
-        confidence = "clear"
+
+    def score(y, b):
+        orders, ses = order_envelope_spectrum(y, fs, angle, b, max_order=max_order)
+        lines = measure(orders * f_ref, ses, ff, ff["shaft"])
+        scores = family_scores(lines)
+        return (lines, scores, *_decide(scores), float(orders[1] - orders[0]))  # 1 / revs
+
+    route, b, kurt, (lines, scores, verdict, margin, res), tried = search_bands(
+        x, fs, routes, band, max_level, min_bw, score
+    )
+    confidence = confidence_of(scores, verdict, margin)
     numbers = [kurt, margin, *b, *scores.values()]
     numbers += [v for d in lines.values() for v in d.values() if not isinstance(v, str)]
     if not all(math.isfinite(v) for v in numbers):  # cannot happen after _check

@@ -184,6 +184,50 @@ def _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range):
     return speed, {**info, "hz": round(speed, 4), "rpm": round(60 * speed, 2)}
 
 
+def search_bands(x, fs: float, routes, band, max_level: int, min_bw: float, score):
+    """The verdict's search: each route in turn, the given ``band`` or the kurtogram's
+    `TOP_BANDS` most impulsive bands, most impulsive first, until one gives a fault
+    verdict. ``score(y, band)`` -> (lines, scores, verdict, margin, ...) scores the
+    routed record ``y`` in a band (time or order domain).
+
+    Returns:
+        (route, band, kurtosis, score's result, tried): the deciding band, or the
+        first one tried when none gives a fault; ``tried`` lists every band tried.
+    """
+    if band is not None:
+        lo, hi = (float(v) for v in band)
+        if not (0 <= lo < hi <= fs / 2):
+            raise ParameterError(f"band must satisfy 0 <= low < high <= fs/2, got {band!r}")
+    tried, first = [], None
+    for route in routes:
+        y = route_signal(x, route, fs)
+        if band is not None:
+            spec = np.fft.fft(y - y.mean())
+            k = np.arange(int(np.ceil(lo * y.size / fs)), int(np.floor(hi * y.size / fs)) + 1)
+            kurt = envelope_kurtosis(spec[k])
+            candidates = [((lo, hi), kurt if np.isfinite(kurt) else 0.0)]
+        else:  # the kurtogram's most impulsive bands, most impulsive first
+            candidates = kurtogram(y, fs, max_level=max_level, min_bandwidth=min_bw).top(TOP_BANDS)
+        for b, kurt in candidates:
+            b = (max(b[0], 1.0), b[1])
+            res = score(y, b)
+            result = (route, b, float(kurt), res)
+            first = first or result
+            tried.append({"route": route, "band_hz": [round(b[0], 1), round(b[1], 1)],
+                          "kurtosis": round(float(kurt), 3), "scores": res[1]})  # fmt: skip
+            if res[2] != "none":
+                return (*result, tried)
+    return (*first, tried)
+
+
+def confidence_of(scores: dict, verdict: str, margin: float) -> str:
+    """``clear`` (lead score >= `CLEAR_DB` and margin >= `CLEAR_MARGIN_DB`), ``weak``
+    (any other fault verdict) or ``none``."""
+    if verdict == "none":
+        return "none"
+    return "clear" if max(scores.values()) >= CLEAR_DB and margin >= CLEAR_MARGIN_DB else "weak"
+
+
 def diagnose(
     x,
     fs: float,
@@ -217,37 +261,11 @@ def diagnose(
         raise ParameterError(f"routes must be some of {', '.join(ALL_ROUTES)}, got {routes!r}")
     ff = fault_frequencies(geometry, speed).as_dict()
     min_bw = max(MIN_BAND_HZ, 3 * max(float(ff["bpfi"]), float(ff["2xbsf"]), float(ff["bpfo"])))
-    if band is not None:
-        lo, hi = (float(b) for b in band)
-        if not (0 <= lo < hi <= fs / 2):
-            raise ParameterError(f"band must satisfy 0 <= low < high <= fs/2, got {band!r}")
-    tried, first, chosen = [], None, None
-    for route in routes:
-        y = route_signal(x, route, fs)
-        if band is not None:
-            spec = np.fft.fft(y - y.mean())
-            k = np.arange(int(np.ceil(lo * y.size / fs)), int(np.floor(hi * y.size / fs)) + 1)
-            kurt = envelope_kurtosis(spec[k])
-            candidates = [((lo, hi), kurt if np.isfinite(kurt) else 0.0)]
-        else:  # the kurtogram's most impulsive bands, most impulsive first
-            candidates = kurtogram(y, fs, max_level=max_level, min_bandwidth=min_bw).top(TOP_BANDS)
-        for b, k in candidates:
-            b = (max(b[0], 1.0), b[1])
-            lines, scores, verdict, margin = score_lines(y, fs, geometry, speed, b)
-            result = (route, b, float(k), lines, scores, verdict, margin)
-            first = first or result
-            tried.append({"route": route, "band_hz": [round(b[0], 1), round(b[1], 1)],
-                          "kurtosis": round(float(k), 3), "scores": scores})  # fmt: skip
-            if verdict != "none":
-                chosen = result
-                break
-        if chosen:
-            break
-    route, b, k, lines, scores, verdict, margin = chosen or first
-    top = max(scores.values())
-    confidence = "none" if verdict == "none" else "weak"
-    if verdict != "none" and top >= CLEAR_DB and margin >= CLEAR_MARGIN_DB:
-        confidence = "clear"
+    route, b, k, (lines, scores, verdict, margin), tried = search_bands(
+        x, fs, routes, band, max_level, min_bw,
+        lambda y, b: score_lines(y, fs, geometry, speed, b),
+    )  # fmt: skip
+    confidence = confidence_of(scores, verdict, margin)
     numbers = [speed, k, margin, *b, *scores.values()]
     numbers += [v for d in lines.values() for v in d.values() if not isinstance(v, str)]
     if not all(math.isfinite(v) for v in numbers):  # cannot happen after check_record
