@@ -46,7 +46,7 @@ SHARED = {
 def test_example_spec_parses():
     text = jg.example_dataset_spec("cwru-sim2real")
     spec = jg.parse_dataset_spec(text)
-    assert spec.n_samples == 256 and spec.fs == 12000.0 and spec.duration == 0.5
+    assert spec.n_samples == 512 and spec.fs == 12000.0 and spec.duration == 0.5
     assert jg.example_dataset_spec() != text  # the general example is unchanged
     with pytest.raises(jg.ParameterError, match="cwru-sim2real"):
         jg.example_dataset_spec("nope")
@@ -100,6 +100,53 @@ def test_features_are_gain_invariant_and_rate_independent():
     assert f1["lines.max.score_outer"] > f1["lines.max.score_inner"] + 10
 
 
+def test_shaft_modulation_puts_shaft_lines_in_a_healthy_envelope():
+    """The augmentation adds 1x/2x shaft lines to the SES of broadband noise (the
+    unbalance the simulated rotor lacks), is seeded, and leaves gain invariance alone."""
+    b = _bench()
+    fs, fr = b.FS, 29.95
+    x = np.random.default_rng(1).normal(size=int(0.5 * fs))
+    g = jg.bearing("skf6205")
+    y1 = b.shaft_modulation(x, fs, fr, np.random.default_rng(3), depth=(0.3, 0.3))
+    y2 = b.shaft_modulation(x, fs, fr, np.random.default_rng(3), depth=(0.3, 0.3))
+    np.testing.assert_array_equal(y1, y2)
+    assert b.shaft_modulation(x, fs, fr, np.random.default_rng(3), depth=None) is x
+    plain, mod = b.features(x, fs, g, fr), b.features(y1, fs, g, fr)
+    assert mod["shaft.wide.shaft"] > plain["shaft.wide.shaft"] + 10
+    assert mod["shaft.wide.2xshaft"] > plain["shaft.wide.2xshaft"] + 10
+    # the fault families do not gain from it
+    assert abs(mod["lines.wide.score_outer"] - plain["lines.wide.score_outer"]) < 3
+
+
+def test_shifted_folds_and_the_joint_choice():
+    """`validation_folds` with a domain: two folds split by sample at the domain's median,
+    each sample validated once; `train` scores every (feature set, classifier) pair on
+    them and refits the best on all rows."""
+    b = _bench()
+    rng = np.random.default_rng(0)
+    template = b.features(rng.normal(size=3000), b.FS, jg.bearing("skf6205"), 29.95)
+    n = 32
+    y = np.array([b.CLASSES[i % 4] for i in range(n)])
+    group = np.arange(n)
+    domain = rng.uniform(size=n)
+    rows = []
+    for i in range(n):
+        # every line feature carries the class (a separable set), the rest is noise
+        r = {k: float(rng.normal()) + 3.0 * b.CLASSES.index(y[i]) * k.startswith("lines.")
+             for k in template}  # fmt: skip
+        rows.append(r)
+    folds = b.validation_folds(group, domain)
+    assert len(folds) == 2
+    for tr, va in folds:
+        assert not np.any(tr & va) and np.all(tr | va)
+        assert domain[va].min() > domain[tr].max() or domain[va].max() <= domain[tr].min()
+    model, names, chosen, val = b.train(rows, y, group, classifier="logistic", domain=domain)
+    assert set(val) == {f"{s}/logistic" for s in b.CANDIDATE_SETS}
+    assert chosen == max(val, key=val.get) and val[chosen] > 0.8
+    assert "lines.max.score_outer" in names
+    assert not any(k.startswith("energy") for k in names) or chosen.startswith("all")
+
+
 def test_end_to_end_tiny(tmp_path, data_dir):
     """8 simulated signals of 0.25 s, three measured records: the pipeline runs and the
     JSON is whole (the accuracy of so small a set means nothing)."""
@@ -115,7 +162,7 @@ def test_end_to_end_tiny(tmp_path, data_dir):
     args = [sys.executable, str(REPO / "benchmarks" / "sim2real.py"), "--records", str(records),
             "--samples", "8", "--piece-s", "0.25", "--dt", "1e-5", "--chunk", "8",
             "--cache", str(tmp_path / "cache"), "--json", str(out), "--no-progress",
-            "--classifier", "forest"]  # fmt: skip
+            "--classifier", "forest", "--features", "invariant"]  # fmt: skip
     subprocess.run(args, check=True, timeout=240, capture_output=True, text=True)
     r = json.loads(out.read_text())
     assert r["training"]["measured_records_used"] == 0
@@ -125,6 +172,8 @@ def test_end_to_end_tiny(tmp_path, data_dir):
     assert cm.shape == (4, 4) and cm.sum() == r["test"]["n_pieces"] == 20 + 40 + 10
     assert cm.sum(axis=1).tolist() == [20, 10, 40, 0]  # none, outer, inner, ball
     assert 0.0 <= r["test"]["accuracy"] <= 1.0
+    assert r["features"] == "invariant" and r["classifier"] == "forest"
+    assert all(0.0 <= v["mean_shift"] <= 1.0 for v in r["domain_gap"].values())
     # a second run reuses the store by its spec hash
     subprocess.run(args, check=True, timeout=240, capture_output=True, text=True)
     assert json.loads(out.read_text())["training"]["reused_store"] is True
