@@ -171,6 +171,33 @@ def test_every_shared_record(data_dir, name):
     json.dumps(d.as_dict(), allow_nan=False)
 
 
+# diagnose(confirm=True): a raw band's verdict must also lead in the record's random part
+# (module notes of `_verdict`). Measured with benchmarks/diagnose_cwru.py --confirm: the
+# fan-end outer-race 302, whose raw inner reading comes from discrete lines, reads none;
+# clear inner and outer records keep their verdict, with the same family in the random part.
+CONFIRMED = {
+    "cwru/12k_Fan_End_OR007@12_0_302.mat": "none",
+    "cwru/12k_Drive_End_IR021_0_209.mat": "inner",
+    "cwru/12k_Drive_End_OR007@6_0_130.mat": "outer",
+}
+
+
+@pytest.mark.parametrize("name", sorted(CONFIRMED))
+def test_confirmed_verdicts_on_shared_records(data_dir, name):
+    path = data_dir / name
+    fe = "Fan_End" in path.name
+    rec = load(path, channel="FE" if fe else None)
+    g = jg.bearing("skf6203" if fe else "skf6205")
+    d = diagnose(rec.signal, rec.fs, g, rec.shaft_hz, confirm=True)
+    assert d.verdict == CONFIRMED[name], (d.verdict, d.tried)
+    raw = [e for e in d.tried if e["route"] == "raw" and "random_part_scores" in e]
+    if d.verdict == "none":  # a raw band read a family the random part does not show
+        assert raw and all("unconfirmed" in e for e in raw), d.tried
+    else:
+        rp = raw[-1]["random_part_scores"]
+        assert max(rp, key=rp.get) == d.verdict, rp
+
+
 def test_tacholess_speed_within_half_a_percent_of_the_file(data_dir):
     from jaxgear.diagnostics import estimate_speed_range
 

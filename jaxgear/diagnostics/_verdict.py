@@ -9,16 +9,36 @@ families' lines kept out, shaft sidebands for inner, cage sidebands for ball).
 One fixed method, in `ROUTES` order: the record as it is (``raw``), then, only if no band
 of it shows a fault, the record after cepstrum pre-whitening (``cpw``: it removes the
 discrete lines that can mask a weak bearing series). An optional route, ``drs``
-(`remove_discrete`: the record's discrete lines cut to the random level beside them, a
-frequency-domain discrete/random separation), is not in the default chain: on the shared
-records it lifts one ball record (185) just over `VERDICT_DB` but shows a BPFO-like comb
-in the healthy record 97 (docs/diagnose_cwru.md). Within a route the kurtogram's
-`TOP_BANDS` most impulsive bands are tried, most impulsive first, and the first that
-shows a fault decides (impulsiveness can come from sources other than the bearing). A
-band shows a fault when the best family scores at least `VERDICT_DB` and leads the
-runner-up by at least `MIN_MARGIN_DB`; otherwise the verdict is ``none``, not a guess.
-Confidence: ``clear`` (score >= `CLEAR_DB` and margin >= `CLEAR_MARGIN_DB`), ``weak``
-or ``none``.
+(`remove_discrete`: the record's discrete lines notched out of its spectrum, a
+frequency-domain discrete/random separation), is not in the default chain: tried after it
+(``routes=("raw", "cpw", "drs")``) on the shared records, it changes one verdict in 17
+records and 68 quarter records, a quarter of ball 226 from none to ball, and reads no
+part of the healthy 97 faulty (its first, phase-keeping form read 97 as outer:
+`_separation`); benchmarks/diagnose_cwru.py --routes raw,cpw,drs [--pieces 4].
+
+Optionally (``confirm=True``, not the default) a raw band's verdict must hold in the
+random part (`confirmed`): a bearing fault is a second-order cyclostationary (random)
+signal, its impacts jittered by slip, while gear and shaft faults and supply lines are
+first-order (discrete) ones (Antoni & Randall, J. Vib. Acoust. 124 (2002) 165-171), and
+discrete lines beating in a band put combs in the SES that no bearing makes. So the
+family a raw band reads must also lead the others by `MIN_MARGIN_DB` in the SES of the
+same band of the record with its discrete lines notched out (`remove_discrete`);
+otherwise that band shows no fault and the search goes on (reported in ``tried``). On
+the shared records cut in quarters (benchmarks/diagnose_cwru.py --confirm --pieces 4) it
+takes out 11 of the 13 wrong-family readings (inner in ball 222 and 226, ball in inner
+3001, inner in fan-end outer 302 and in 197, outer in 118) and three right ones, of the
+0.014 in outer 197, which Smith & Randall also find not diagnosable: 37 of 68 quarters
+right instead of 40; on whole records 10 of 17 instead of 12 (222, a weak ball, and 197
+read none; 302 none instead of inner). It is not the default because impacts with no
+jitter at all (synthetic ones) are discrete lines too, and the separation takes them
+out with the rest.
+
+Within a route the kurtogram's `TOP_BANDS` most impulsive bands are tried, most
+impulsive first, and the first that shows a fault decides (impulsiveness can come from
+sources other than the bearing). A band shows a fault when the best family scores at
+least `VERDICT_DB` and leads the runner-up by at least `MIN_MARGIN_DB`; otherwise the
+verdict is ``none``, not a guess. Confidence: ``clear`` (score >= `CLEAR_DB` and margin
+>= `CLEAR_MARGIN_DB`), ``weak`` or ``none``.
 
 Shaft speed: the given one refined within +-0.5 % (`estimate_shaft_speed`); with none
 given, estimated tacho-less over ``speed_range`` (`estimate_speed_range`), reported with
@@ -184,11 +204,22 @@ def _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range):
     return speed, {**info, "hz": round(speed, 4), "rpm": round(60 * speed, 2)}
 
 
-def search_bands(x, fs: float, routes, band, max_level: int, min_bw: float, score):
+def confirmed(scores_random: dict, verdict: str) -> bool:
+    """Whether ``verdict`` (a family) leads every other family by at least
+    `MIN_MARGIN_DB` in ``scores_random``, the scores of the same band after discrete
+    removal (module notes)."""
+    others = [v for k, v in scores_random.items() if k != verdict]
+    return scores_random[verdict] - max(others) >= MIN_MARGIN_DB
+
+
+def search_bands(
+    x, fs: float, routes, band, max_level: int, min_bw: float, score, confirm: bool = False
+):
     """The verdict's search: each route in turn, the given ``band`` or the kurtogram's
     `TOP_BANDS` most impulsive bands, most impulsive first, until one gives a fault
-    verdict. ``score(y, band)`` -> (lines, scores, verdict, margin, ...) scores the
-    routed record ``y`` in a band (time or order domain).
+    verdict (on the raw route, one `confirmed` in the random part, if ``confirm``).
+    ``score(y, band)`` -> (lines, scores, verdict, margin, ...) scores the routed record
+    ``y`` in a band (time or order domain).
 
     Returns:
         (route, band, kurtosis, score's result, tried): the deciding band, or the
@@ -198,7 +229,7 @@ def search_bands(x, fs: float, routes, band, max_level: int, min_bw: float, scor
         lo, hi = (float(v) for v in band)
         if not (0 <= lo < hi <= fs / 2):
             raise ParameterError(f"band must satisfy 0 <= low < high <= fs/2, got {band!r}")
-    tried, first = [], None
+    tried, first, random_part = [], None, None
     for route in routes:
         y = route_signal(x, route, fs)
         if band is not None:
@@ -211,10 +242,18 @@ def search_bands(x, fs: float, routes, band, max_level: int, min_bw: float, scor
         for b, kurt in candidates:
             b = (max(b[0], 1.0), b[1])
             res = score(y, b)
+            entry = {"route": route, "band_hz": [round(b[0], 1), round(b[1], 1)],
+                     "kurtosis": round(float(kurt), 3), "scores": res[1]}  # fmt: skip
+            if res[2] != "none" and confirm and route == "raw":
+                if random_part is None:
+                    random_part = remove_discrete(x, fs)
+                entry["random_part_scores"] = score(random_part, b)[1]
+                if not confirmed(entry["random_part_scores"], res[2]):
+                    entry["unconfirmed"] = res[2]  # this band shows no fault
+                    res = (res[0], res[1], "none", *res[3:])
+            tried.append(entry)
             result = (route, b, float(kurt), res)
             first = first or result
-            tried.append({"route": route, "band_hz": [round(b[0], 1), round(b[1], 1)],
-                          "kurtosis": round(float(kurt), 3), "scores": res[1]})  # fmt: skip
             if res[2] != "none":
                 return (*result, tried)
     return (*first, tried)
@@ -240,6 +279,7 @@ def diagnose(
     max_level: int = 6,
     whiten: bool = False,
     routes: tuple[str, ...] = ROUTES,
+    confirm: bool = False,
 ) -> Diagnosis:
     """Diagnose one record: speed, kurtogram bands per route, family evidence, verdict.
 
@@ -252,6 +292,7 @@ def diagnose(
             max(600 Hz, 3x the highest fault line) wide.
         whiten: cepstrum pre-whitening only (the same as ``routes=("cpw",)``).
         routes: the routes tried in order (module notes), from `ALL_ROUTES`.
+        confirm: a raw band's verdict must also lead in the random part (module notes).
     """
     x = np.asarray(x, dtype=float)
     fs = _positive(fs, "fs (the sample rate)")
@@ -263,7 +304,7 @@ def diagnose(
     min_bw = max(MIN_BAND_HZ, 3 * max(float(ff["bpfi"]), float(ff["2xbsf"]), float(ff["bpfo"])))
     route, b, k, (lines, scores, verdict, margin), tried = search_bands(
         x, fs, routes, band, max_level, min_bw,
-        lambda y, b: score_lines(y, fs, geometry, speed, b),
+        lambda y, b: score_lines(y, fs, geometry, speed, b), confirm,
     )  # fmt: skip
     confidence = confidence_of(scores, verdict, margin)
     numbers = [speed, k, margin, *b, *scores.values()]
