@@ -8,6 +8,11 @@ table (dataset x end x fault@position x size x load), as JSON and markdown.
 
 Folders are searched recursively. ``--routes raw,drs,cpw`` runs another chain of
 `jaxgear.diagnostics.ALL_ROUTES` (e.g. with the discrete/random separation) for comparison.
+``--pieces N`` diagnoses each record cut into N disjoint pieces of equal length instead
+(a held-out-like check: a rule that holds on a whole record should hold on most of its
+pieces); each piece is a row, and the table counts pieces. ``--confirm`` runs the chain
+with `jaxgear.diagnose`'s ``confirm`` option (a raw band's verdict must also lead in the
+record's random part).
 
 Names as the CWRU archive mirrors spell them (e.g. yyxyz/CaseWesternReserveUniversityData):
 ``<12k|48k>_<Drive|Fan>_End_<IR|OR|B><size>[@pos]_<load>_<record>.mat`` and
@@ -57,12 +62,13 @@ def label(name: str) -> dict | None:
     return None
 
 
-def run(paths, routes=None) -> list[dict]:
+def run(paths, routes=None, pieces: int = 1, confirm: bool = False) -> list[dict]:
     import jaxgear as jg
     from jaxgear.diagnostics import CWRU_SPEED_RANGE_RPM, load
 
     speed_range = tuple(r / 60.0 for r in CWRU_SPEED_RANGE_RPM)
     opts = {} if routes is None else {"routes": tuple(routes)}
+    opts |= {"confirm": True} if confirm else {}
     rows = []
     for p in paths:
         lab = label(p.name)
@@ -71,30 +77,36 @@ def run(paths, routes=None) -> list[dict]:
         fe = lab["end"] == "FE"
         rec = load(p, channel="FE" if fe else None)
         bearing = "mfpt" if lab["dataset"] == "mfpt" else ("skf6203" if fe else "skf6205")
-        t = time.perf_counter()
-        d = jg.diagnose(rec.signal, rec.fs, jg.bearing(bearing), rec.shaft_hz,
-                        speed_range=speed_range, **opts)  # fmt: skip
-        rows.append(
-            {
-                "file": p.name,
-                **lab,
-                "bearing": bearing,
-                "channel": "FE" if fe else "DE",
-                "verdict": d.verdict,
-                "correct": d.verdict == lab["fault"],
-                "confidence": d.confidence,
-                "margin_db": d.margin_db,
-                "route": d.route,
-                "band_hz": [round(b) for b in d.band_hz],
-                "scores": d.scores,
-                "evidence": d.evidence,
-                "speed": d.speed,
-                "notes": rec.meta.get("notes", []),
-                "wall_s": round(time.perf_counter() - t, 2),
-            }
-        )
-        print(f"{p.name}: {d.verdict} ({d.margin_db:.1f} dB)", file=sys.stderr)
+        n = rec.signal.size // pieces
+        for i in range(pieces):
+            t = time.perf_counter()
+            x = rec.signal[i * n : (i + 1) * n]
+            d = jg.diagnose(x, rec.fs, jg.bearing(bearing), rec.shaft_hz,
+                            speed_range=speed_range, **opts)  # fmt: skip
+            rows.append(_row(p, lab, bearing, fe, rec, d, t, i, pieces))
+            print(f"{p.name} [{i + 1}/{pieces}]: {d.verdict} ({d.margin_db:.1f} dB)",
+                  file=sys.stderr)  # fmt: skip
     return rows
+
+
+def _row(p, lab, bearing, fe, rec, d, t, i, pieces) -> dict:
+    return {
+        "file": p.name if pieces == 1 else f"{p.name} [{i + 1}/{pieces}]",
+        **lab,
+        "bearing": bearing,
+        "channel": "FE" if fe else "DE",
+        "verdict": d.verdict,
+        "correct": d.verdict == lab["fault"],
+        "confidence": d.confidence,
+        "margin_db": d.margin_db,
+        "route": d.route,
+        "band_hz": [round(b) for b in d.band_hz],
+        "scores": d.scores,
+        "evidence": d.evidence,
+        "speed": d.speed,
+        "notes": rec.meta.get("notes", []),
+        "wall_s": round(time.perf_counter() - t, 2),
+    }
 
 
 def _category(r) -> str:
@@ -144,14 +156,22 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="write the rows and the category table as JSON")
     ap.add_argument("--markdown", help="write the markdown tables")
     ap.add_argument("--routes", help="comma-separated routes (default: the default chain)")
+    ap.add_argument("--pieces", type=int, default=1,
+                    help="cut each record into this many disjoint pieces")  # fmt: skip
+    ap.add_argument("--confirm", action="store_true",
+                    help="raw verdicts must also lead in the random part")  # fmt: skip
     a = ap.parse_args(argv)
     paths = sorted({p for d in a.records for p in pathlib.Path(d).rglob("*.mat")})
     routes = a.routes.split(",") if a.routes else None
-    rows = run(paths, routes)
+    if a.pieces < 1:
+        ap.error(f"--pieces must be >= 1, got {a.pieces}")
+    rows = run(paths, routes, a.pieces, a.confirm)
     text = markdown(rows)
     print(text)
     if a.json:
         method = "jaxgear.diagnose " + (f"routes {a.routes}" if routes else "default chain")
+        method += ", confirmed in the random part" if a.confirm else ""
+        method += f", each record in {a.pieces} pieces" if a.pieces > 1 else ""
         out = {"method": method, "rows": rows,
                "categories": categories(rows)}  # fmt: skip
         pathlib.Path(a.json).write_text(json.dumps(out, indent=1, allow_nan=False) + "\n")
