@@ -23,12 +23,24 @@ def _arr(x):
 
 
 class Dof(NamedTuple):
-    """One degree of freedom: name, unit, meaning, and whether gravity acts on it."""
+    """One degree of freedom: name, unit, meaning, and whether its weight loads the model.
+
+    ``vertical``: a translation along +y (up) whose weight m g acts along -y through the
+    model's springs and contacts. Rotor DOFs (shafts, gears, rotors) have it. A bearing
+    housing (pedestal) and its sprung mass do not: a housing is aligned with the shaft
+    at assembly, under its own weight, so its weight goes to ground through its mount
+    and only the rotor's weight and the external loads pass through the bearing. With
+    the housing's weight on its mount spring instead, the static load sharing would
+    depend on the mount's stiffness, which is a dynamic (fitted) quantity: a soft
+    fitted mount (CWRU drive end, 2e6 N/m) let the housing hang on the rotor and put
+    the load zone at 12 o'clock, where an outer-race fault at 6 o'clock then made no
+    fault line at all.
+    """
 
     name: str
     unit: str
     meaning: str
-    vertical: bool = False  # translation along +y (up): weight m g acts along -y
+    vertical: bool = False  # weight m g acts along -y through the model (rotor DOFs)
 
 
 class Spring(eqx.Module):
@@ -107,8 +119,10 @@ class PedestalBlock(eqx.Module):
             Dof(f"{name}.shaft_x", "m", f"shaft (inner race) at bearing {name}, x"),
             Dof(f"{name}.shaft_y", "m", f"shaft (inner race) at bearing {name}, y", True),
             Dof(f"{name}.ped_x", "m", f"pedestal (outer race) of bearing {name}, x"),
-            Dof(f"{name}.ped_y", "m", f"pedestal (outer race) of bearing {name}, y", True),
-            Dof(f"{name}.res_y", "m", f"sprung mass (bearing resonance) on {name}, y", True),
+            # the housing's weight and its sprung mass's are carried by the mount: see
+            # `Dof.vertical`
+            Dof(f"{name}.ped_y", "m", f"pedestal (outer race) of bearing {name}, y"),
+            Dof(f"{name}.res_y", "m", f"sprung mass (bearing resonance) on {name}, y"),
         ]
 
     @staticmethod
