@@ -216,9 +216,9 @@ def _forces(model: Model, t, q, v, faults: bool):
     """`Model.forces` behind a jit, so that it is traced once per argument shapes: a
     solve calls it many times while tracing (diffrax traces each RK4 stage, and the
     loop body twice; the equilibrium's Newton and its implicit derivative once more
-    each), and those nine traces were half the trace time of a trajectory (28 -> 13.5 s
-    CWRU, 30.6 -> 13.0 s UNSW, load 5). XLA inlines the call: the compiled program and
-    its results are the same (bit for bit, checked on both rigs)."""
+    each); traced once, a CWRU trajectory's trace takes 1.2 s of CPU instead of 2.0, a
+    fit's Jacobian program's 4.6 s instead of 6.8 (docs/perf.md). XLA inlines the call:
+    the results are the same bit for bit (checked on CWRU, UNSW and a Jacobian)."""
     return model._forces(t, q, v, faults)
 
 
