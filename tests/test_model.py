@@ -119,3 +119,29 @@ def test_equilibrium_solves_across_the_load_range():
         assert bool(ok(jnp.asarray(load))), load
     with pytest.raises(jg.ParameterError, match="load"):
         jg.simulate(jg.set_path(base, "operating.load_torque", 0.0), duration=0.01)
+
+
+def test_bearings_carry_the_rotor_weight_whatever_the_housing_mount():
+    """Statics oracle: the bearings of the CWRU rig (no external load, no mesh) carry
+    the rotor's weight, (2 shaft masses) x g, in total and downward each, whatever the
+    housing mounts' stiffness. A housing's own weight goes to its mount: with it on the
+    mount spring, a soft drive-end mount (2e6 N/m, as the shipped fit has) let the
+    housing hang on the rotor and the drive-end contact force pointed up (+39.7 N)."""
+    base = jg.rig("cwru")
+    weight = sum(float(b.shaft_mass) for b in base.blocks.values()) * float(
+        base.operating.gravity
+    )
+
+    @jax.jit
+    def bearing_fy(k):
+        rig = jg.set_path(base, "blocks.de.ped_ky", k)
+        model = jg.build_model(rig, jg.draw_slips(rig, jax.random.key(0)), None)
+        q, ok = jg.equilibrium(model)
+        g = model.contact_forces(0.0, q, jnp.zeros_like(q), faults=False)
+        return g[2:4], ok  # f_y on the outer races of de and fe
+
+    for k in (2e6, 2e8, 2e9):
+        fy, ok = bearing_fy(jnp.asarray(k))
+        assert bool(ok)
+        assert float(jnp.sum(fy)) == pytest.approx(-weight, rel=1e-6), k
+        assert bool(jnp.all(fy < 0)), (k, fy)  # both load zones at the bottom
