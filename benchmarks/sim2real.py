@@ -64,12 +64,6 @@ import tomllib
 import numpy as np
 import scipy.signal
 
-# Run from a checkout, use its jaxgear (its example spec included), not an installed copy:
-# `python benchmarks/sim2real.py` puts benchmarks/, not the repository, on sys.path.
-_REPO = pathlib.Path(__file__).resolve().parents[1]
-if (_REPO / "jaxgear" / "__init__.py").is_file() and str(_REPO) not in sys.path:
-    sys.path.insert(0, str(_REPO))
-
 CLASSES = ("none", "outer", "inner", "ball")
 FS = 12000.0  # feature rate [Hz]: every record and every simulated signal is at (or brought to) it
 KIND_CODE = {"N": "none", "OR": "outer", "IR": "inner", "B": "ball"}

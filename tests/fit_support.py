@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 import identification as idf
+import jaxgear as jg
 from jaxgear._params import get_path
 
 FS = 48000.0
@@ -24,6 +25,19 @@ def _perturbed(rig, paths, seed):
     rng = np.random.default_rng(seed)
     true = np.array([float(np.asarray(get_path(rig, p))) for p in paths])
     return true, true * np.exp(rng.uniform(np.log(0.5), np.log(2.0), len(paths)))
+
+
+def recovery_case(rig, paths, *, fs, duration, seed, noise_seed, perturb_seed):
+    """A synthetic recovery problem: the "measured" signal simulated from ``rig`` (the
+    truth, sensor noise 1e-3), its target, the parameter space of ``paths``, the true
+    values and a perturbed start. Returns (target, space, true, start)."""
+    sig = jg.simulate(
+        rig, duration=duration, fs=fs, dt=DT, seed=seed, noise_std=1e-3, noise_seed=noise_seed
+    )
+    target = idf.make_target(sig.accel, fs, band=BAND, nperseg=NPERSEG, noise_std=1e-3)
+    space = idf.param_space(rig, paths)
+    true, start = _perturbed(rig, paths, seed=perturb_seed)
+    return target, space, true, start
 
 
 def _check_recovery(res, true):

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from fit_support import BAND, DT, DUR, FS, NPERSEG, SEEDS, _check_recovery, _perturbed
+from fit_support import BAND, DT, DUR, FS, SEEDS, _check_recovery, recovery_case
 
 import identification as idf
 import jaxgear as jg
@@ -91,8 +91,6 @@ def test_losses_zero_for_identical_spectra_and_free_gain_ignores_level():
 @pytest.fixture(scope="module")
 def cwru_case():
     true_rig = with_excitation(jg.rig("cwru"), 20000.0, 1e-4)
-    sig = jg.simulate(true_rig, duration=1.0, fs=FS, dt=DT, seed=101, noise_std=1e-3, noise_seed=7)
-    target = idf.make_target(sig.accel, FS, band=BAND, nperseg=NPERSEG, noise_std=1e-3)
     paths = [
         "blocks.de.ped_ky",
         "blocks.de.ped_cy",
@@ -100,8 +98,9 @@ def cwru_case():
         "blocks.de.res_c",
         "operating.force_psd",
     ]
-    space = idf.param_space(true_rig, paths)
-    true, start = _perturbed(true_rig, paths, seed=5)
+    target, space, true, start = recovery_case(
+        true_rig, paths, fs=FS, duration=1.0, seed=101, noise_seed=7, perturb_seed=5
+    )
     return true_rig, target, space, true, start
 
 

@@ -8,7 +8,7 @@ factor in [0.5, 2].
 
 from __future__ import annotations
 
-from fit_support import BAND, DT, DUR, NPERSEG, _check_recovery, _perturbed
+from fit_support import DT, DUR, _check_recovery, recovery_case
 
 import identification as idf
 import jaxgear as jg
@@ -19,16 +19,15 @@ def test_lm_recovers_known_unsw_parameters():
     """The 34-DOF gearbox: the sensor block's resonator, a casing mode and the level."""
     fs = 50000.0
     rig = with_excitation(jg.rig("unsw"), 20000.0, 1e-2)
-    sig = jg.simulate(rig, duration=0.5, fs=fs, dt=DT, seed=202, noise_std=1e-3, noise_seed=3)
-    target = idf.make_target(sig.accel, fs, band=BAND, nperseg=NPERSEG, noise_std=1e-3)
     paths = [
         "blocks.out_a.res_k",
         "blocks.out_a.res_c",
         "links.casing_1_ground.k",
         "operating.force_psd",
     ]
-    space = idf.param_space(rig, paths)
-    true, start = _perturbed(rig, paths, seed=8)
+    target, space, true, start = recovery_case(
+        rig, paths, fs=fs, duration=0.5, seed=202, noise_seed=3, perturb_seed=8
+    )
     res = idf.fit(
         rig,
         target,
