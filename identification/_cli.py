@@ -37,7 +37,12 @@ def add_parser(sub) -> None:
         rig_help="built-in rig (default: the rig of the record's format, cwru or mfpt, "
         "else unsw)",
     )
-    p.add_argument("--channel", help="CWRU channel DE/FE/BA or .npz array (default DE/accel)")
+    p.add_argument(
+        "--channel",
+        help="CWRU channel DE/FE/BA or .npz array (default DE/accel); several, e.g. DE,FE: "
+        "each recording's channels fitted together, each at the sensor of the rig's "
+        "block of that name (de.res_y, fe.res_y), from one simulation",
+    )
     p.add_argument("--fs", type=float, help="sample rate [Hz] (files without one)")
     p.add_argument(
         "--fault-of",
@@ -185,10 +190,14 @@ def _run(a) -> None:
         nperseg = tuple(int(v) for v in a.nperseg.split(","))
     except ValueError:
         raise ParameterError(f"--nperseg expects integers, got {a.nperseg!r}") from None
-    recs, xs, rigs, targets = [], [], [], []
+    channels = [None] if a.channel is None else [c.strip() for c in a.channel.split(",")]
+    if not all(channels) or len(set(channels)) != len(channels):
+        raise ParameterError(f"--channel {a.channel!r}: name each channel once, e.g. DE,FE")
+    recs, xs, rigs, targets = [], [], [], []  # targets: per recording, one per channel
     rig_name = a.rig
     for k, path in enumerate(a.measured):
-        rec = jg.load_recording(path, channel=a.channel, fs=a.fs)
+        per_channel = [jg.load_recording(path, channel=c, fs=a.fs) for c in channels]
+        rec = per_channel[0]
         x = rec.accel  # m/s^2, whatever the file's unit (CWRU and MFPT: g)
         if rig_name is None:
             rig_name = jg.rig_for_format(rec.meta.get("format"))
@@ -199,12 +208,22 @@ def _run(a) -> None:
         b = band
         if b is not None and len(a.measured) > 1 and b[1] > rec.fs / 2:
             b = (b[0], 0.45 * rec.fs)  # a lower-rate record: its band ends below fs/2
-        target = make_target(
-            x, rec.fs, band=b, nperseg=nperseg, free_gain=a.free_gain, noise_std=a.noise
-        )
+        record_targets = []
+        for c, r_c in zip(channels, per_channel):
+            record_targets.append(
+                make_target(
+                    r_c.accel,
+                    r_c.fs,
+                    band=b,
+                    nperseg=nperseg,
+                    free_gain=a.free_gain,
+                    noise_std=a.noise,
+                    channel=_channel_dof(rig, c, len(channels)),
+                )
+            )
         # bad sizes fail before compiling or simulating
         plan, _ = make_plan(a.duration, rec.fs, channels=(rig.sensor,))
-        need = max(target.nperseg)
+        need = max(record_targets[0].nperseg)
         if plan.n_out < need:
             raise ParameterError(
                 f"--duration {a.duration:g} s gives {plan.n_out} samples at {rec.fs:g} Hz, "
@@ -214,7 +233,7 @@ def _run(a) -> None:
         recs.append(rec)
         xs.append(x)
         rigs.append(rig)
-        targets.append(target)
+        targets.append(tuple(record_targets))
     paths = None
     if a.params is not None:
         paths = [p.strip() for p in a.params.split(",")]
@@ -228,19 +247,21 @@ def _run(a) -> None:
         if not a.no_excitation and rig.operating.force_band == 0:
             rig = with_excitation(rig, band=0.45 * rec.fs)
             say("jaxgear: calibrating the broadband excitation level (one simulation)")
-            rigs[k] = calibrate_excitation(rig, target, duration=a.duration, seed=a.seed)
+            rigs[k] = calibrate_excitation(rig, target[0], duration=a.duration, seed=a.seed)
     if a.modes:
-        say(f"jaxgear: picking up to {a.modes} sensor mode(s) from the measured PSD")
-        picked = add_modes(rigs[0], targets[0], a.modes, duration=a.duration, seed=a.seed)
-        block = rigs[0].sensor.split(".")[0]
-        modes = picked.blocks[block].modes
-        rigs = [jg.with_modes(r, block, modes) for r in rigs]  # one structure, shared
+        for t in targets[0]:  # each channel's block gets its own modes
+            block = (t.channel or rigs[0].sensor).split(".")[0]
+            say(f"jaxgear: picking up to {a.modes} sensor mode(s) of block {block!r} "
+                "from the measured PSD")  # fmt: skip
+            picked = add_modes(rigs[0], t, a.modes, duration=a.duration, seed=a.seed)
+            modes = picked.blocks[block].modes
+            rigs = [jg.with_modes(r, block, modes) for r in rigs]  # one structure, shared
+            say(f"jaxgear: {block} sensor modes at " + (", ".join(
+                f"{float(m.freq_hz):.0f} Hz (zeta {float(m.zeta):.3f})" for m in modes.values()
+            ) or "none: no peak stands out"))  # fmt: skip
         if not a.no_excitation:  # the modes add power: the excitation level again
-            rigs = [calibrate_excitation(r, t, duration=a.duration, seed=a.seed)
+            rigs = [calibrate_excitation(r, t[0], duration=a.duration, seed=a.seed)
                     for r, t in zip(rigs, targets)]  # fmt: skip
-        say("jaxgear: sensor modes at " + (", ".join(
-            f"{float(m.freq_hz):.0f} Hz (zeta {float(m.zeta):.3f})" for m in modes.values()
-        ) or "none: no peak stands out"))  # fmt: skip
     several = len(rigs) > 1
     if a.fit_fault_width:
         block = rigs[0].sensor.split(".")[0]
@@ -248,6 +269,7 @@ def _run(a) -> None:
             paths = list(param_space(rigs).paths)
         paths.append(f"blocks.{block}.fault.width")
     space = param_space(rigs if several else rigs[0], paths)
+    t0 = targets[0][0]
     what = ", ".join(
         f"{os.path.basename(m)}" + (f" ({faults[k][0]} fault)" if k in faults else "")
         for k, m in enumerate(a.measured)
@@ -255,13 +277,14 @@ def _run(a) -> None:
     secs = ", ".join(f"{r.signal.size / r.fs:.2f} s at {r.fs:g} Hz" for r in recs)
     say(
         f"jaxgear: fitting {space.size} parameters of rig {rigs[0].name!r} to {what} "
-        f"({secs}), band {targets[0].band[0]:g}-{targets[0].band[1]:g} Hz, {a.method}, "
+        f"({secs}{', channels ' + a.channel if len(channels) > 1 else ''}), "
+        f"band {t0.band[0]:g}-{t0.band[1]:g} Hz, {a.method}, "
         f"{a.seeds} seeds x {a.duration:g} s per step"
         + (f", {a.restarts} restart(s)" if a.restarts else "")
     )
     res = fit(
         rigs if several else rigs[0],
-        targets if several else targets[0],
+        targets if several or len(channels) > 1 else targets[0][0],
         space=space,
         method=a.method,
         steps=a.steps,
@@ -280,7 +303,14 @@ def _run(a) -> None:
         f"(rms {res.initial_loss**0.5:.2f} -> {res.final_loss**0.5:.2f} dB) in "
         f"{res.wall_s:.0f} s"
     )
-    if several:
+    if len(channels) > 1:
+        rl = res.record_losses
+        for m, names, c0, c1 in zip(
+            a.measured, rl["channels"], rl["channel_initial"], rl["channel_final"]
+        ):
+            for c, l0, l1 in zip(names, c0, c1):
+                say(f"  {os.path.basename(m)} {c}: rms {l0**0.5:.2f} -> {l1**0.5:.2f} dB")
+    elif several:
         for m, l0, l1 in zip(a.measured, res.record_losses["initial"], res.record_losses["final"]):
             say(f"  {os.path.basename(m)}: rms {l0**0.5:.2f} -> {l1**0.5:.2f} dB")
     for i, p in enumerate(res.paths):
@@ -324,7 +354,7 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults) -> None:
 
     from ._plot import plot_fit
 
-    rec, x, rig, target = recs[0], xs[0], rigs[0], targets[0]
+    rec, x, rig, target = recs[0], xs[0], rigs[0], targets[0][0]
     names = ", ".join(os.path.basename(m) for m in a.measured)
     tmp = _tmp_name(a.out)
     written.append((tmp, a.out))
@@ -347,7 +377,7 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults) -> None:
                 entry.update(
                     measured=a.measured[k],
                     fs=recs[k].fs,
-                    band=list(targets[k].band),
+                    band=list(targets[k][0].band),
                     fault=None if k not in faults else faults[k][0],
                 )
         tmp = _tmp_name(a.report)
@@ -377,6 +407,23 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults) -> None:
             title=f"{rig.name} fitted to {os.path.basename(a.measured[0])}",
         )
         say(f"jaxgear: plotted ({time.perf_counter() - t0:.0f} s)")
+
+
+def _channel_dof(rig, channel: str | None, n_channels: int) -> str | None:
+    """The rig DOF a recording's channel is read at: the sensor of the block named
+    like the channel (CWRU DE -> de.res_y, FE -> fe.res_y); one channel alone: the
+    rig's sensor (None)."""
+    from jaxgear import ParameterError
+
+    if n_channels == 1:
+        return None
+    block = channel.lower()
+    if block not in rig.blocks:
+        raise ParameterError(
+            f"--channel {channel}: rig {rig.name!r} has no block {block!r} to read it at "
+            f"(its blocks: {', '.join(rig.blocks)})"
+        )
+    return f"{block}.res_y"
 
 
 def _tmp_name(path: str) -> str:

@@ -40,8 +40,10 @@ def calibrate_excitation(
 ) -> Rig:
     """The rig with ``operating.force_psd`` scaled so that its mean log-PSD over the
     target's band equals the measured one (one simulation; the response is linear
-    in the force where the excitation dominates)."""
-    plan, dt_used = make_plan(duration, target.fs, dt=dt, settle=settle, channels=(rig.sensor,))
+    in the force where the excitation dominates), read at the target's channel
+    (default the rig's sensor)."""
+    channel = target.channel or rig.sensor
+    plan, dt_used = make_plan(duration, target.fs, dt=dt, settle=settle, channels=(channel,))
     acc, ok = _run(rig, jax.random.key(seed), jnp.asarray(dt_used), plan)
     if not bool(ok):
         return rig

@@ -52,6 +52,7 @@ from jaxgear import (
     ParameterError,
     Rig,
     SimulationError,
+    dof_index,
     make_plan,
     set_path,
     validate_rig,
@@ -78,6 +79,47 @@ CONVERGENCE = {"ftol": 1e-4, "xtol": 1e-3, "gtol": 1e-3}
 
 #: Restarts start from the fit's start times a log-uniform factor in this range.
 RESTART_FACTORS = (0.7, 1.4)
+
+
+def _records(target) -> tuple[tuple[SpectralTarget, ...], ...]:
+    """`fit`'s target argument as records, each a tuple of its channels' targets."""
+    bad = ParameterError(
+        "target must be a SpectralTarget (make_target), or a list with one entry per "
+        "record: a SpectralTarget, or a tuple of them (the record's channels)"
+    )
+    if isinstance(target, SpectralTarget):
+        return ((target,),)
+    if isinstance(target, str) or not hasattr(target, "__iter__"):
+        raise bad
+    out = []
+    for entry in target:
+        rec = (entry,) if isinstance(entry, SpectralTarget) else tuple(entry)
+        if not rec or not all(isinstance(t, SpectralTarget) for t in rec):
+            raise bad
+        out.append(rec)
+    if not out:
+        raise bad
+    return tuple(out)
+
+
+def _channels(rig: Rig, rec: tuple[SpectralTarget, ...], k: int | None) -> tuple[str, ...]:
+    """The DOFs a record's targets are read at (``target.channel``, default the rig's
+    sensor): one simulation of the record saves them all."""
+    which = "" if k is None else f" (record {k})"
+    names = tuple(t.channel or rig.sensor for t in rec)
+    dofs = dof_index(rig)
+    for c in names:
+        if c not in dofs:
+            raise ParameterError(
+                f"target channel {c!r}{which} is not a DOF of rig {rig.name!r}; sensor "
+                f"DOFs are the blocks' res_y: "
+                + ", ".join(f"{b}.res_y" for b in rig.blocks)
+            )
+    if len(set(names)) != len(names):
+        raise ParameterError(f"two targets{which} are read at the same channel: {names}")
+    if len({t.fs for t in rec}) > 1:
+        raise ParameterError(f"the channels of one record{which} need one sample rate")
+    return names
 
 
 def fit(
@@ -123,6 +165,10 @@ def fit(
             them, one per record: the loss is the sum of the records' losses and the
             parameters of ``space`` are shared as `param_space` of the list of rigs
             says (a fault width, ``blocks.de.fault.width``, by the fault records).
+            A record measured on several channels (CWRU: drive end and fan end) is a
+            tuple of targets, each with its ``channel`` (`make_target`): one
+            simulation per seed gives all of them, and their losses add, e.g.
+            ``fit(rig, [(t_de, t_fe)], ...)``.
         space: trained parameters and their search box (`param_space`; of the list
             of rigs for several records).
         start: starting values [SI] of ``space.paths`` (default: the space's reference
@@ -195,9 +241,7 @@ def fit(
         raise ParameterError("resume needs a checkpoint file")
     if checkpoint is not None and method.startswith("optx"):
         raise ParameterError(f"method {method!r} runs as one program: no checkpoints")
-    targets = (target,) if isinstance(target, SpectralTarget) else tuple(target)
-    if not targets or not all(isinstance(t, SpectralTarget) for t in targets):
-        raise ParameterError("target must be a SpectralTarget (make_target) or a list of them")
+    targets = _records(target)
     rigs = (rig,) * len(targets) if isinstance(rig, Rig) else tuple(rig)
     if len(rigs) != len(targets):
         raise ParameterError(f"{len(rigs)} rigs for {len(targets)} targets: give one per target")
@@ -217,9 +261,10 @@ def fit(
     if resample and method != "adam":
         raise ParameterError("resample=True needs method='adam'")
     plans, dts = [], []
-    for k, (r, t, d) in enumerate(zip(rigs, targets, durations)):
-        plan, dt_used = make_plan(d, t.fs, dt=dt, settle=settle, channels=(r.sensor,))
-        need = max(t.nperseg)
+    for k, (r, rec, d) in enumerate(zip(rigs, targets, durations)):
+        channels = _channels(r, rec, k if len(targets) > 1 else None)
+        plan, dt_used = make_plan(d, rec[0].fs, dt=dt, settle=settle, channels=channels)
+        need = max(n for t in rec for n in t.nperseg)
         if plan.n_out < need:
             which = f" (record {k})" if len(targets) > 1 else ""
             raise ParameterError(
@@ -366,11 +411,23 @@ def fit(
                 r = set_path(r, split_record(p)[0], float(v))
         fitted_rigs.append(r)
     per_record = {}
-    if len(targets) > 1:
+    n_targets = sum(len(rec) for rec in targets)
+    if n_targets > 1:
+        final_targets = np.asarray(_loss(problem, theta, fixed)[2])
+        ends = np.cumsum([len(rec) for rec in targets])[:-1]
         per_record = {
-            "initial": [float(v) for v in initial_records],
-            "final": [float(v) for v in _loss(problem, theta, fixed)[2]],
+            "initial": [float(v.sum()) for v in np.split(np.asarray(initial_records), ends)],
+            "final": [float(v.sum()) for v in np.split(final_targets, ends)],
         }
+        if n_targets > len(targets):  # several channels: each channel's loss too
+            names = [_channels(r, rec, None) for r, rec in zip(rigs, targets)]
+            per_record["channels"] = [list(c) for c in names]
+            per_record["channel_initial"] = [
+                [float(v) for v in part] for part in np.split(np.asarray(initial_records), ends)
+            ]
+            per_record["channel_final"] = [
+                [float(v) for v in part] for part in np.split(final_targets, ends)
+            ]
     message = ("converged: " if main["converged"] else "not converged: ") + main["reason"]
     return FitResult(
         rig=fitted_rigs[0],

@@ -57,6 +57,7 @@ class SpectralTarget:
     ses_weight: float
     ses_db: np.ndarray  # measured line levels [dB]
     n_measured: int
+    channel: str | None = None  # the rig DOF it is read at (None: the rig's sensor)
 
     @property
     def n_residuals(self) -> int:
@@ -99,6 +100,7 @@ def make_target(
     ses_lines=(),
     ses_weight: float = 0.0,
     min_segments: int = 8,
+    channel: str | None = None,
 ) -> SpectralTarget:
     """The measured spectra a fit will match.
 
@@ -114,6 +116,10 @@ def make_target(
         ses_band: (low, high) [Hz] demodulated for the SES term.
         ses_lines: frequencies [Hz] whose SES levels are matched (e.g. BPFO, 2 BPFO).
         min_segments: fewest Welch segments the measured record must give.
+        channel: the rig DOF the record was measured at, e.g. ``"fe.res_y"`` for the
+            CWRU fan-end accelerometer (default: the rig's sensor, ``rig.sensor``).
+            Several channels of one record are fitted together by giving `fit` a
+            tuple of targets for that record.
 
     Raises:
         ParameterError: a band outside (0, fs/2), a record too short for the
@@ -171,6 +177,7 @@ def make_target(
         ses_weight=float(ses_weight),
         ses_db=ses_db,
         n_measured=int(x.size),
+        channel=None if channel is None else str(channel),
     )
 
 

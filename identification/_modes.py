@@ -65,19 +65,21 @@ def add_modes(
     dt: float = DEFAULT_DT,
     settle: float = DEFAULT_SETTLE,
 ) -> Rig:
-    """``rig`` with up to ``n`` sensor modes on its sensor's block, started from the
-    peaks of the measured PSD the model lacks (module docstring). Fewer than ``n``
-    when fewer peaks stand out; the block's existing modes are replaced."""
+    """``rig`` with up to ``n`` sensor modes on the block of the target's channel (default
+    the rig's sensor), started from the peaks of the measured PSD the model lacks
+    (module docstring). Fewer than ``n`` when fewer peaks stand out; the block's
+    existing modes are replaced."""
     if not (isinstance(n, int) and n >= 0):
         raise ParameterError(f"the number of sensor modes must be an integer >= 0, got {n!r}")
-    block, _, dof = rig.sensor.partition(".")
+    channel = target.channel or rig.sensor
+    block, _, dof = channel.partition(".")
     if dof != "res_y" or block not in rig.blocks:
-        raise ParameterError(f"sensor modes need a bearing block's sensor, not {rig.sensor!r}")
+        raise ParameterError(f"sensor modes need a bearing block's sensor, not {channel!r}")
     if n == 0:
         return with_modes(rig, block, {})
     ped = f"{block}.ped_y"
     plan, dt_used = make_plan(
-        duration, target.fs, dt=dt, settle=settle, channels=(rig.sensor, ped)
+        duration, target.fs, dt=dt, settle=settle, channels=(channel, ped)
     )
     acc, ok = _run(with_modes(rig, block, {}), jax.random.key(seed), jnp.asarray(dt_used), plan)
     if not bool(ok):

@@ -26,15 +26,16 @@ from ._space import ParamSpace
 class _Problem(eqx.Module):
     """The jitted pieces of one fit: simulation of K seeds per record, loss, residuals.
 
-    One record (a rig and the target it is fitted to) or several sharing the
-    parameters of ``space`` (`ParamSpace.records`): the residual vector is the
-    records' residual vectors end to end, so the loss is the sum of their losses.
+    One record (a rig and the targets it is fitted to, one per measured channel: one
+    simulation gives every channel) or several sharing the parameters of ``space``
+    (`ParamSpace.records`): the residual vector is the records' and channels'
+    residual vectors end to end, so the loss is the sum of their losses.
     """
 
     rigs: tuple  # one Rig per record
     prior_mean: jax.Array  # theta of the start: the prior's centre
     space: ParamSpace = eqx.field(static=True)
-    targets: tuple = eqx.field(static=True)  # SpectralTarget per record
+    targets: tuple = eqx.field(static=True)  # per record, a tuple of SpectralTarget (channels)
     plans: tuple = eqx.field(static=True)
     dts: tuple = eqx.field(static=True)
     prior_std: float = eqx.field(static=True)  # log units; inf: no prior
@@ -42,25 +43,26 @@ class _Problem(eqx.Module):
     @property
     def n_residuals(self) -> int:
         """Spectral residuals of all records (the prior's come after them)."""
-        return sum(t.n_residuals for t in self.targets)
+        return sum(t.n_residuals for rec in self.targets for t in rec)
 
     def signals(self, theta, keys, adjoint=None, record: int = 0):
-        """Sensor signals of one record, one row per slip key. Record k > 0 folds k
-        into the keys: its slips are independent of record 0's."""
+        """Sensor signals of one record, shape (slip keys, samples, channels). Record
+        k > 0 folds k into the keys: its slips are independent of record 0's."""
         rig = self.space.apply(self.rigs[record], theta, record=record)
         plan, dt = self.plans[record], self.dts[record]
         if record:
             keys = jax.vmap(lambda k: jax.random.fold_in(k, record))(keys)
         sim = lambda k: trajectory(rig, k, jnp.asarray(dt), plan, adjoint)
         acc, ok = jax.vmap(sim)(keys)
-        return acc[..., 0], jnp.all(ok)
+        return acc, jnp.all(ok)
 
     def _parts(self, theta, keys, adjoint=None):
-        """(spectral residuals of each record, the prior's residuals or None, ok)."""
+        """(spectral residuals of each target: records in order, each record's
+        channels in order; the prior's residuals or None; ok)."""
         parts, ok = [], jnp.asarray(True)
-        for k, target in enumerate(self.targets):
+        for k, channels in enumerate(self.targets):
             x, ok_k = self.signals(theta, keys, adjoint, record=k)
-            parts.append(residuals(x, target))
+            parts += [residuals(x[..., c], t) for c, t in enumerate(channels)]
             ok = ok & ok_k
         prior = None
         if math.isfinite(self.prior_std):
@@ -74,12 +76,13 @@ class _Problem(eqx.Module):
         return jnp.concatenate(parts + ([] if prior is None else [prior])), ok
 
     def losses(self, theta, keys):
-        """(loss with the prior, ok, spectral loss of each record [dB^2] without it):
-        one program gives the fit's objective and the report's per-record losses."""
+        """(loss with the prior, ok, spectral loss of each target [dB^2] without it,
+        records and their channels in order): one program gives the fit's objective
+        and the report's per-record and per-channel losses."""
         parts, prior, ok = self._parts(theta, keys)
-        per_record = jnp.stack([jnp.sum(r**2) for r in parts])
-        total = jnp.sum(per_record) + (0.0 if prior is None else jnp.sum(prior**2))
-        return total, ok, per_record
+        per_target = jnp.stack([jnp.sum(r**2) for r in parts])
+        total = jnp.sum(per_target) + (0.0 if prior is None else jnp.sum(prior**2))
+        return total, ok, per_target
 
     def loss(self, theta, keys):
         r, ok = self.residuals(theta, keys)

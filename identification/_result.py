@@ -58,7 +58,9 @@ class FitResult:
             spread: per parameter, largest |log(restart / fitted)| over them.
         rigs: the fitted rig of each record (several-record fits; ``rig`` is the
             first); record_losses: {'initial': [...], 'final': [...]} spectral loss
-            per record [dB^2] with the fixed seeds (several records only).
+            per record [dB^2] with the fixed seeds (several records or channels);
+            with several channels of a record also 'channels' (the DOFs, per
+            record) and 'channel_initial' / 'channel_final' (per record, per channel).
     """
 
     rig: Rig
@@ -156,13 +158,35 @@ class FitResult:
                             "initial_loss": num(a),
                             "final_loss": num(b),
                             "final_rms_db": num(math.sqrt(max(b, 0.0))),
+                            **self._channel_losses(k),
                         }
-                        for a, b in zip(self.record_losses["initial"], self.record_losses["final"])
+                        for k, (a, b) in enumerate(
+                            zip(self.record_losses["initial"], self.record_losses["final"])
+                        )
                     ]
                 }
                 if self.record_losses
                 else {}
             ),
+        }
+
+
+    def _channel_losses(self, k: int) -> dict:
+        """Record k's loss per channel (fits with several channels of a record)."""
+        rl = self.record_losses
+        if "channels" not in rl:
+            return {}
+        return {
+            "channels": {
+                c: {
+                    "initial_loss": float(a),
+                    "final_loss": float(b),
+                    "final_rms_db": math.sqrt(max(float(b), 0.0)),
+                }
+                for c, a, b in zip(
+                    rl["channels"][k], rl["channel_initial"][k], rl["channel_final"][k]
+                )
+            }
         }
 
 
