@@ -76,8 +76,8 @@ def test_loss_spectra_are_differentiable():
         f, s = jg.squared_envelope_spectrum(x, 10000.0, (1000.0, 3000.0))
         return jnp.sum(s[np.array([10, 20, 30])])
 
-    for fn in (psd_band, ses_lines):
-        g = jax.grad(fn)(x)
+    for fn in (psd_band, ses_lines):  # one program each (as in a jitted loss)
+        g = jax.jit(jax.grad(fn))(x)
         assert np.all(np.isfinite(np.asarray(g))) and float(jnp.max(jnp.abs(g))) > 0
 
 

@@ -11,7 +11,9 @@ Antoni's quasi-analytic FIR tree: the same grid and estimator, exact band edges.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -23,15 +25,27 @@ def _stft_power(x, nperseg: int, overlap: float):
     x = jnp.asarray(x)
     step = max(1, int(nperseg * (1 - overlap)))
     starts = np.arange(1 + (x.shape[-1] - nperseg) // step) * step
+    return starts, _power(x, nperseg, step)
+
+
+# one jitted program per record length (eager operations would each compile per length)
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _power(x, nperseg: int, step: int):
+    starts = np.arange(1 + (x.shape[-1] - nperseg) // step) * step
     idx = starts[:, None] + np.arange(nperseg)[None, :]
-    return starts, jnp.abs(jnp.fft.rfft(x[idx] * np.hanning(nperseg), axis=-1)) ** 2
+    return jnp.abs(jnp.fft.rfft(x[idx] * np.hanning(nperseg), axis=-1)) ** 2
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _sk(x, nperseg: int, step: int):
+    spec = _power(x, nperseg, step)
+    return jnp.mean(spec**2, axis=0) / jnp.mean(spec, axis=0) ** 2 - 2.0
 
 
 def spectral_kurtosis(x, fs: float, nperseg: int = 256, overlap: float = 0.75):
     """STFT-based spectral kurtosis; returns (frequencies [Hz], SK) (JAX, jit-safe)."""
-    _, spec = _stft_power(x, nperseg, overlap)
-    sk = jnp.mean(spec**2, axis=0) / jnp.mean(spec, axis=0) ** 2 - 2.0
-    return np.fft.rfftfreq(nperseg, 1.0 / fs), sk
+    step = max(1, int(nperseg * (1 - overlap)))
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), _sk(jnp.asarray(x), nperseg, step)
 
 
 def spectrogram(x, fs: float, nperseg: int = 256, overlap: float = 0.75):

@@ -2,10 +2,18 @@
 
 Usable under jit and vmap (sizes are static). Conventions follow scipy.signal:
 one-sided PSD density [unit^2/Hz] with a Hann window.
+
+Each transform is one jitted program per input shape (and segment length), not a
+string of eager operations: called eagerly on records of many lengths (the diagnosis
+chain, the tests), every eager operation would be compiled once per length. Under an
+outer jit they are inlined as before.
 """
 
 from __future__ import annotations
 
+import functools
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -24,16 +32,25 @@ def welch_psd(
     x = jnp.asarray(x)
     nperseg = min(int(nperseg), x.shape[-1])
     step = nperseg - int(overlap * nperseg)
+    win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(nperseg) / nperseg)
+    # fs * sum(win^2) in Python floats, as before: the program does not depend on fs
+    scale = jnp.asarray(fs * np.sum(win**2), dtype=x.dtype)
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), _welch(x, scale, nperseg, step)
+
+
+@functools.partial(jax.jit, static_argnums=(2, 3))
+def _welch(x, scale, nperseg: int, step: int):
+    """Mean of the segments' one-sided periodograms, divided by ``scale``."""
     n_seg = 1 + (x.shape[-1] - nperseg) // step
     idx = np.arange(n_seg)[:, None] * step + np.arange(nperseg)[None, :]
     win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(nperseg) / nperseg)
     seg = x[..., idx]
     seg = seg - jnp.mean(seg, axis=-1, keepdims=True)
-    spec = jnp.abs(jnp.fft.rfft(seg * win, axis=-1)) ** 2 / (fs * np.sum(win**2))
+    spec = jnp.abs(jnp.fft.rfft(seg * win, axis=-1)) ** 2 / scale
     spec = spec.at[..., 1:].multiply(2.0)
     if nperseg % 2 == 0:
         spec = spec.at[..., -1].multiply(0.5)  # the Nyquist bin is not doubled
-    return np.fft.rfftfreq(nperseg, 1.0 / fs), jnp.mean(spec, axis=-2)
+    return jnp.mean(spec, axis=-2)
 
 
 def analytic_band(x: Float[Array, " n"], fs: float, band: tuple[float, float]):
@@ -43,17 +60,33 @@ def analytic_band(x: Float[Array, " n"], fs: float, band: tuple[float, float]):
     filter sees no jump where the end meets the start (a jump is broadband and
     would flood a quiet band with edge artefacts).
     """
-    n = x.shape[-1]
-    ext = jnp.concatenate([x, jnp.flip(x, axis=-1)], axis=-1)
+    x = jnp.asarray(x)
+    return _analytic(x, _band_gain(x.shape[-1], fs, band))
+
+
+def _band_gain(n: int, fs: float, band: tuple[float, float]):
+    """The analytic band's gain on the DFT bins of the mirrored record (2 n bins)."""
     f = np.fft.fftfreq(2 * n, 1.0 / fs)
     keep = (f >= band[0]) & (f <= band[1])  # positive frequencies only: analytic
-    spec = jnp.fft.fft(ext, axis=-1) * jnp.asarray(2.0 * keep, dtype=complex)
-    return jnp.fft.ifft(spec, axis=-1)[..., :n]
+    return jnp.asarray(2.0 * keep, dtype=complex)
+
+
+@jax.jit
+def _analytic(x, gain):
+    n = x.shape[-1]
+    ext = jnp.concatenate([x, jnp.flip(x, axis=-1)], axis=-1)
+    return jnp.fft.ifft(jnp.fft.fft(ext, axis=-1) * gain, axis=-1)[..., :n]
 
 
 def bandpass(x: Float[Array, " n"], fs: float, band: tuple[float, float]):
     """Real band-pass filtered signal (ideal FFT-domain filter)."""
-    return jnp.real(analytic_band(x, fs, band))
+    x = jnp.asarray(x)
+    return _bandpass(x, _band_gain(x.shape[-1], fs, band))
+
+
+@jax.jit
+def _bandpass(x, gain):
+    return jnp.real(_analytic(x, gain))
 
 
 def squared_envelope_spectrum(
@@ -68,10 +101,16 @@ def squared_envelope_spectrum(
         (frequencies [Hz], SES magnitude [unit^2]).
     """
     band = (1e-9, fs / 2) if band is None else band
-    env2 = jnp.abs(analytic_band(jnp.asarray(x), fs, band)) ** 2
+    x = jnp.asarray(x)
+    n = x.shape[-1]
+    return np.fft.rfftfreq(n, 1.0 / fs), _ses(x, _band_gain(n, fs, band))
+
+
+@jax.jit
+def _ses(x, gain):
+    env2 = jnp.abs(_analytic(x, gain)) ** 2
     env2 = env2 - jnp.mean(env2, axis=-1, keepdims=True)
-    n = env2.shape[-1]
-    return np.fft.rfftfreq(n, 1.0 / fs), jnp.abs(jnp.fft.rfft(env2, axis=-1)) / n
+    return jnp.abs(jnp.fft.rfft(env2, axis=-1)) / env2.shape[-1]
 
 
 def line_db(
