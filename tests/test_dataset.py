@@ -35,6 +35,7 @@ from jaxgear.dataset._spec import _version
 KINDS = ["none", "outer", "inner", "ball"]
 WIDTHS = [0.1e-3, 0.2e-3, 0.3e-3, 0.4e-3]  # m; all narrower than the 6205's 7.94 mm ball
 SEEDS = [0, 1, 2, 3]
+BALL_DEPTH = (1e-7, 1e-6)  # m: the ball fault's own depth range (`by_kind`)
 SPEC = f"""
 [dataset]
 rig = "cwru"
@@ -51,6 +52,14 @@ slip_seed = {SEEDS}
 
 [random]
 speed = {{ dist = "uniform", low = 28.0, high = 30.0 }}
+
+# a per-kind range: a ball fault's depth of its own (below the curvature-limited drop
+# of eqs 8-10, so it sets the loss of contact), the races' from the base range
+[random."fault.depth"]
+dist = "uniform"
+low = 4e-4
+high = 5e-4
+by_kind.ball = {{ dist = "loguniform", low = {BALL_DEPTH[0]}, high = {BALL_DEPTH[1]} }}
 """
 TIMEOUT = 900  # s per subprocess: far above the ~1 min they take, so a hang fails
 
@@ -163,6 +172,17 @@ def test_labels_match_the_parameters(runs):
     u = np.random.default_rng([7, len(name), *name]).random(64)
     np.testing.assert_array_equal(ds.shaft_hz.values, 28.0 + 2.0 * u)
     np.testing.assert_array_equal(ds["operating.shaft_hz"].values, ds.shaft_hz.values)
+    # fault depth: one stream, each sample through its own kind's distribution
+    name = b"fault.de.depth"
+    u = np.random.default_rng([7, len(name), *name]).random(64)
+    lo, hi = np.log(BALL_DEPTH)
+    kinds = np.array([k for k, _, _ in grid])
+    want = np.where(kinds == "ball", np.exp(lo + (hi - lo) * u), 4e-4 + (5e-4 - 4e-4) * u)
+    depth = ds.fault_depth.values[:, de]
+    np.testing.assert_array_equal(depth[kinds != "none"], want[kinds != "none"])
+    ball = kinds == "ball"
+    assert (depth[ball] >= BALL_DEPTH[0]).all() and (depth[ball] < BALL_DEPTH[1]).all()
+    assert (depth[~ball & (kinds != "none")] >= 4e-4).all() and (depth[~ball] <= 5e-4).all()
     # an unset outer-race angle is the centre of the load zone: gravity alone loads
     # this rig, so the bottom (-pi/2) within the tilt the links give; the others are 0
     outer = ds.fault_kind.values[:, de] == 1
@@ -401,7 +421,7 @@ def test_draws_depend_on_seed_and_index_only():
 
 def test_fault_leaves_follow_jaxgear_fault():
     kinds = KINDS + ["extended_inner"]
-    spec = SPEC.replace(json.dumps(KINDS), json.dumps(kinds))
+    spec = SPEC.split("\n# a per-kind range")[0].replace(json.dumps(KINDS), json.dumps(kinds))
     spec = spec.replace('"fault.width" = ', '"fault.depth" = [1e-4]\n"fault.width" = ')
     lay = D.parse_spec(spec.replace("seed = 7", "seed = 7\nn_samples = 80")).layout
     assert lay.knots["de"] == ROUGHNESS_KNOTS
@@ -416,6 +436,53 @@ def test_fault_leaves_follow_jaxgear_fault():
         np.testing.assert_array_equal(leaves["blocks.de.fault.angle"][i], [want_angle])
 
 
+def test_by_kind_draws_each_kind_from_its_own_range():
+    """``by_kind``: the same uniform draw of a sample through its kind's distribution
+    (a partial table overrides the base's keys); the kinds drawn themselves, the other
+    fields and the labels (`_fault_columns`) follow."""
+    spec = _spec(
+        '[random]\n"fault.kind" = { dist = "choice", values = ["none", "outer", "inner", '
+        '"ball"] }\n"fault.width" = { dist = "uniform", low = 2e-4, high = 5e-4, by_kind = '
+        '{ ball = { low = 1e-4, high = 2e-4 }, inner = { dist = "loguniform", low = 3e-4, '
+        'high = 4e-4 } } }\nspeed = { dist = "uniform", low = 28.0, high = 30.0 }',
+        n_samples="400",
+    )
+    lay = D.parse_spec(spec).layout
+    plain = D.parse_spec(spec.split(", by_kind")[0] + " }" + spec.split("} } }")[1]).layout
+    kind, width = lay.cols["fault.de.kind"], lay.cols["fault.de.width"]
+    np.testing.assert_array_equal(kind, plain.cols["fault.de.kind"])  # kinds: unchanged
+    np.testing.assert_array_equal(lay.cols["operating.shaft_hz"], plain.cols["operating.shaft_hz"])
+    name = b"fault.de.width"
+    u = np.random.default_rng([0, len(name), *name]).random(400)
+    want = {
+        "none": 2e-4 + 3e-4 * u,
+        "outer": 2e-4 + 3e-4 * u,
+        "ball": 1e-4 + 1e-4 * u,
+        "inner": np.exp(np.log(3e-4) + (np.log(4e-4) - np.log(3e-4)) * u),
+    }
+    ranges = {"outer": (2e-4, 5e-4), "ball": (1e-4, 2e-4), "inner": (3e-4, 4e-4)}
+    for k, (lo, hi) in ranges.items():
+        at = kind == k
+        assert at.sum() > 60  # each kind drawn about 100 times
+        np.testing.assert_allclose(width[at], want[k][at], rtol=1e-15)
+        assert (width[at] >= lo).all() and (width[at] < hi).all(), k
+        assert lay.faults["de"]["kind"][at].tolist() == [jg.FAULT_KINDS[k]] * int(at.sum())
+        np.testing.assert_array_equal(lay.faults["de"]["width"][at], width[at])
+    assert (lay.faults["de"]["width"][kind == "none"] == 0).all()  # healthy: no fault
+    np.testing.assert_array_equal(
+        plain.cols["fault.de.width"][kind == "outer"], width[kind == "outer"]
+    )
+    # the canonical form (the store's identity) holds the overrides, sorted by kind
+    canon = json.loads(D.parse_spec(spec).canonical)["random"]["fault.de.width"]["by_kind"]
+    assert list(canon) == ["ball", "inner"] and canon["ball"]["dist"] == "uniform"
+    # a kind fixed in [set] takes its override too
+    one = D.parse_spec(
+        _spec(f'[set]\n"fault.kind" = "ball"\n[random]\n"fault.depth" = {BY_KIND_DEPTH}')
+    )
+    depth = one.layout.faults["de"]["depth"]
+    assert (depth >= 1e-7).all() and (depth < 1e-6).all()
+
+
 def _spec(tables: str = "", **dataset) -> str:
     """A small CWRU spec with ``dataset`` keys (raw TOML values) and extra tables."""
     keys = {"rig": '"cwru"', "duration": "0.01", "fs": "12000.0", "n_samples": "4", **dataset}
@@ -423,6 +490,10 @@ def _spec(tables: str = "", **dataset) -> str:
 
 
 UNIFORM = '{ dist = "uniform", low = 1.0, high = 2.0 }'
+BY_KIND_DEPTH = (
+    '{ dist = "uniform", low = 1e-4, high = 2e-4, '
+    'by_kind = { ball = { dist = "loguniform", low = 1e-7, high = 1e-6 } } }'
+)
 NORMAL_WIDTH = '{ dist = "normal", mean = 1e-4, std = 1e-3 }'  # draws negative widths
 BAD = [
     (_spec('[grid]\n"blocks.de.res_kk" = [1.0]'), "unknown parameter path.*did you mean"),
@@ -460,6 +531,69 @@ BAD = [
         "sum to 1",
     ),
     ('[dataset]\nrig = "cwru"\n', "n_samples is required"),
+    (
+        _spec(f"[random]\nspeed = {UNIFORM[:-2]}, by_kind = {{ ball = {{ low = 1.5 }} }} }}"),
+        "by_kind is for a fault field",
+    ),
+    (
+        _spec(f'[random]\n"fault.depth" = {BY_KIND_DEPTH}'),
+        r"by_kind needs fault\.de\.kind in \[set\], \[grid\] or \[random\]",
+    ),
+    (
+        _spec(
+            f'[grid]\n"fault.kind" = ["outer", "inner"]\n[random]\n"fault.depth" = {BY_KIND_DEPTH}'
+        ),
+        "by_kind.ball never applies: fault.de.kind takes inner, outer",
+    ),
+    (
+        _spec(
+            f'[set]\n"fault.kind" = "ball"\n[random]\n"fault.depth" = '
+            f"{BY_KIND_DEPTH.replace('ball', 'bal')}"
+        ),
+        "by_kind.bal: not a fault kind.*did you mean ball",
+    ),
+    (
+        _spec(
+            f'[set]\n"fault.kind" = "ball"\n[random]\n"fault.depth" = '
+            f"{BY_KIND_DEPTH.replace('ball', 'none')}"
+        ),
+        "by_kind.none: not a fault kind.*healthy",
+    ),
+    (
+        _spec(
+            f'[set]\n"fault.kind" = "ball"\n[random]\n"fault.depth" = '
+            f"{BY_KIND_DEPTH.replace('low = 1e-7', 'low = 1e-5')}"
+        ),
+        r"by_kind\.ball: empty range: low=1e-05 >= high=1e-06",
+    ),
+    (
+        _spec(
+            f'[set]\n"fault.kind" = "ball"\n[random]\n"fault.depth" = '
+            f"{BY_KIND_DEPTH.replace('low = 1e-7', 'low = -1e-7')}"
+        ),
+        r"by_kind\.ball: loguniform needs low > 0",
+    ),
+    (
+        _spec(
+            '[set]\n"fault.kind" = "ball"\n[random]\n"fault.depth" = '
+            '{ dist = "uniform", low = 1e-4, high = 2e-4, by_kind = { ball = 3e-4 } }'
+        ),
+        "by_kind.ball: expected a table of distribution keys",
+    ),
+    (
+        _spec(
+            '[set]\n"fault.kind" = "ball"\n[random]\n"fault.depth" = '
+            '{ dist = "uniform", low = 1e-4, high = 2e-4, by_kind = { ball = { mean = 1.0 } } }'
+        ),
+        r"by_kind\.ball: uniform takes high, low, not mean",
+    ),
+    (
+        _spec(
+            '[set]\n"fault.kind" = "ball"\n[random]\n"fault.depth" = '
+            '{ dist = "uniform", low = 1e-4, high = 2e-4, by_kind = [1] }'
+        ),
+        "by_kind must be a table KIND",
+    ),
 ]
 
 

@@ -1,5 +1,5 @@
-"""The dataset spec: TOML -> `DatasetSpec` (names, grids, distributions, checks), and the
-documented example spec.
+"""The dataset spec: TOML -> `DatasetSpec` (names, grids, distributions with per-kind
+ranges, checks), and the documented example spec.
 """
 
 from __future__ import annotations
@@ -91,6 +91,11 @@ _TYPE_WORDS = {
     "bool": "true or false",
     "kind": f"a fault kind ({', '.join(KIND_NAMES)})",
 }
+#: Key of a ``[random]`` fault field's per-kind distributions: ``"fault.depth" = { dist
+#: = "uniform", low = 2e-4, high = 5e-4, by_kind = { ball = { dist = "loguniform", low =
+#: 1e-7, high = 1e-5 } } }`` draws a ball fault's depth from its own range, every other
+#: kind's from the base one. A table without ``dist`` overrides the base's keys.
+BY_KIND = "by_kind"
 #: Default slip/noise seeds are drawn from [0, 2**31) (as ``integers`` would).
 DEFAULT_SEED_RANGE = 2**31
 _LABEL_CHUNK = 1 << 16  # samples per Zarr chunk of the label arrays (written once)
@@ -229,6 +234,14 @@ def parse_spec(text: str) -> DatasetSpec:
     distributions; and every sample's parameters, against the rig's own checks (a
     fault wider than the ball, a negative stiffness...).
 
+    A ``[random]`` fault field (``fault.FIELD``, ``fault.BLOCK.FIELD``; not ``kind``)
+    may give a fault kind a range of its own, ``by_kind = { KIND = TABLE }`` (`BY_KIND`):
+    the samples of that kind draw the field from ``TABLE`` (its keys override the base
+    distribution's; with ``dist``, a distribution of its own), the other kinds from the
+    base. The same uniform draw per sample is used, so nothing else changes. Each
+    ``KIND`` must be one the spec can give the bearing (``[set]``, ``[grid]`` or a
+    ``choice``), not ``none``; each merged table is checked as a distribution.
+
     Raises:
         ParameterError: naming the key, its value and what is allowed.
     """
@@ -310,6 +323,7 @@ def parse_spec(text: str) -> DatasetSpec:
                 grid[axis.name] = [_scalar(axis, v, where) for v in value]
             else:
                 random[axis.name] = _distribution(axis, value, where)
+        _check_by_kind(random, axes, fixed, grid)
         for path, value in fixed_params:
             rig = set_path(rig, path, value)
         validate_rig(rig)
@@ -426,6 +440,33 @@ def _resolve(name: str, rig: Rig, where: str, *, sweep: bool) -> _Axis:
     return _Axis(name, "param", {"f": "float", "b": "bool"}.get(kind, "int"))
 
 
+def _check_by_kind(random: dict, axes: dict, fixed: dict, grid: dict) -> None:
+    """A ``by_kind`` override needs its bearing's kind in the spec, and each kind it names
+    among those the spec can give (else it would never apply: a typo, or a stale spec)."""
+    for name, d in random.items():
+        if BY_KIND not in d:
+            continue
+        block = name.split(".")[1]
+        kname = f"fault.{block}.kind"
+        if kname in fixed:
+            possible = {fixed[kname]}
+        elif kname in grid:
+            possible = set(grid[kname])
+        elif kname in random:
+            possible = set(random[kname]["values"])
+        else:
+            raise ParameterError(
+                f"[random] {name}: {BY_KIND} needs {kname} in [set], [grid] or [random] "
+                "(the bearing's fault kind per sample)"
+            )
+        for kind in d[BY_KIND]:
+            if kind not in possible:
+                raise ParameterError(
+                    f"[random] {name}: {BY_KIND}.{kind} never applies: {kname} takes "
+                    f"{', '.join(sorted(possible))}"
+                )
+
+
 def _check_profile_names(axes: dict) -> None:
     """``ramp_time`` needs ``speed_end``; ``speed_end`` replaces the profile's knots,
     which may then not be given as paths too."""
@@ -451,7 +492,44 @@ def _scalar(axis: _Axis, v, where: str):
 
 
 def _distribution(axis: _Axis, d, where: str) -> dict:
-    """A checked, normalised distribution table."""
+    """A checked, normalised distribution table (with its ``by_kind`` overrides, each
+    a complete checked distribution: see `BY_KIND`)."""
+    if isinstance(d, dict) and BY_KIND in d:
+        if axis.target != "fault" or axis.type == "kind":
+            raise ParameterError(
+                f"{where}: {BY_KIND} is for a fault field of one bearing (fault.FIELD or "
+                f"fault.BLOCK.FIELD other than kind: width, depth, ...), not {axis.name}"
+            )
+        over = d[BY_KIND]
+        if not isinstance(over, dict) or not over:
+            raise ParameterError(
+                f"{where}: {BY_KIND} must be a table KIND = {{ low = ..., high = ... }}, "
+                f"got {over!r}"
+            )
+        base = {k: v for k, v in d.items() if k != BY_KIND}
+        out = _distribution(axis, base, where)
+        kinds = {}
+        for kind in sorted(over):
+            dk = over[kind]
+            at = f"{where} {BY_KIND}.{kind}"
+            if kind not in KINDS or kind == "none":
+                raise ParameterError(
+                    f"{at}: not a fault kind; kinds: {', '.join(KIND_NAMES[1:])}"
+                    + _suggest(str(kind), KIND_NAMES[1:])
+                    + " (a healthy sample has no fault fields)"
+                )
+            if not isinstance(dk, dict) or not dk:
+                raise ParameterError(
+                    f"{at}: expected a table of distribution keys such as "
+                    f"{{ low = 0, high = 1 }}, got {dk!r}"
+                )
+            if BY_KIND in dk:
+                raise ParameterError(f"{at}: {BY_KIND} does not nest")
+            # a table without `dist` overrides keys of the base distribution; one with
+            # `dist` is a distribution of its own
+            full = dk if "dist" in dk else {**base, **dk}
+            kinds[kind] = _distribution(axis, full, at)
+        return {**out, BY_KIND: kinds}
     if not isinstance(d, dict) or "dist" not in d:
         raise ParameterError(
             f'{where}: expected a table such as {{ dist = "uniform", low = 0, high = 1 }}, '
@@ -573,6 +651,9 @@ slip_seed = { dist = "integers", low = 0, high = 1000000 }  # default: 0..2**31-
 # sine_hz = { dist = "uniform", low = 0.5, high = 2.0 }     # sine_depth sin(2 pi sine_hz
 #                           # t + sine_phase)); sine_phase [rad]; combines with speed_end
 # "fault.ball" = { dist = "choice", values = [0, 3, 6], p = [0.5, 0.25, 0.25] }
+# "fault.depth" = { dist = "loguniform", low = 1e-6, high = 5e-4, by_kind = { ball = {high=1e-5} } }
+#                           # by_kind: a fault kind's own range (here the ball's); keys
+#                           # override the base's, or give a dist of its own
 #
 # Other fault fields (fault.FIELD or fault.BLOCK.FIELD): depth [m] (0.5 mm),
 # angle [rad] (unset: an outer-race fault sits at the centre of the load zone),

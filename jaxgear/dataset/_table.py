@@ -32,7 +32,7 @@ from .._sim.simulate import (
     static_equilibrium,
     tacho_channel,
 )
-from ._spec import DEFAULT_SEED_RANGE, DatasetSpec, _as_spec, _load_path
+from ._spec import BY_KIND, DEFAULT_SEED_RANGE, DatasetSpec, _as_spec, _load_path
 
 
 def _stream(seed: int, name: str, n: int) -> np.ndarray:
@@ -41,10 +41,22 @@ def _stream(seed: int, name: str, n: int) -> np.ndarray:
     return np.random.default_rng([seed, len(b), *b]).random(n)
 
 
-def _draw(seed: int, name: str, d: dict, n: int) -> np.ndarray:
+def _draw(seed: int, name: str, d: dict, n: int, kinds: np.ndarray | None = None) -> np.ndarray:
     """``n`` values of distribution ``d``, each a function of its sample's draw only
-    (inverse-CDF transforms of one uniform stream, so sample i never depends on n)."""
+    (inverse-CDF transforms of one uniform stream, so sample i never depends on n).
+
+    ``kinds``: the fault kind name of each sample, for ``d``'s ``by_kind``
+    distributions (the same uniform draw, through its kind's distribution)."""
     u = _stream(seed, name, n)
+    out = _transform(u, d)
+    for kind, dk in d.get(BY_KIND, {}).items():
+        at = kinds == kind
+        out[at] = _transform(u[at], dk)
+    return out
+
+
+def _transform(u: np.ndarray, d: dict) -> np.ndarray:
+    """Distribution ``d`` at the uniform draws ``u`` (inverse CDF)."""
     dist = d["dist"]
     if dist == "uniform":
         return d["low"] + (d["high"] - d["low"]) * u
@@ -82,10 +94,15 @@ def _columns(spec: DatasetSpec) -> dict[str, np.ndarray]:
         for (name, values), ix in zip(spec.grid.items(), np.unravel_index(point, sizes)):
             cols[name] = np.asarray(values, dtype=_DTYPES[spec.axes[name].type])[ix]
     for name, d in spec.random.items():
-        cols[name] = _draw(spec.seed, name, d, n).astype(_DTYPES[spec.axes[name].type])
+        if BY_KIND not in d:
+            cols[name] = _draw(spec.seed, name, d, n).astype(_DTYPES[spec.axes[name].type])
     for name, v in spec.fixed.items():
         if spec.axes[name].target != "param":
             cols[name] = np.repeat(np.asarray([v], dtype=_DTYPES[spec.axes[name].type]), n)
+    for name, d in spec.random.items():  # per-kind ranges: after the kinds are known
+        if BY_KIND in d:
+            kinds = cols[f"fault.{name.split('.')[1]}.kind"]
+            cols[name] = _draw(spec.seed, name, d, n, kinds).astype(_DTYPES[spec.axes[name].type])
     for name in ("slip_seed", "noise_seed"):
         if name not in cols:
             d = {"dist": "integers", "low": 0, "high": DEFAULT_SEED_RANGE}
