@@ -167,9 +167,14 @@ def test_gradients_match_central_differences(short):
         acc, _ = trajectory(r, jax.random.key(0), dt, plan)
         return jnp.mean(acc**2)
 
+    def f(values):  # the loss on `run`: the program test_same_seed compiled, not a new one
+        r = rig
+        for name, v in values.items():
+            r = eqx.tree_at(paths[name], r, v)
+        return jnp.mean(run(r, jax.random.key(0), dt, plan)[0] ** 2)
+
     x0 = {name: get(rig) for name, get in paths.items()}
     grads = eqx.filter_jit(jax.grad(loss))(x0)
-    f = eqx.filter_jit(loss)
     for name, v in x0.items():
         h = 1e-5 * float(v)
         up = f({**x0, name: v + h})
