@@ -170,29 +170,35 @@ def test_ball_fault_envelope_and_bsf_ablation(ball_three_seconds, one_second, fr
 
 @pytest.fixture(scope="module")
 def short(base):
+    """A 4 ms ball-fault run, and one jitted program for it that may be traced only
+    once: the vmap test and the gradient test's finite differences both call it."""
     plan, dt = make_plan(0.004, FS, settle=0.001, channels=(base.sensor,))
     rig = jg.with_fault(base, BLOCK, jg.fault("ball", 0.5e-3))
-    return rig, plan, jnp.asarray(dt)
-
-
-def test_vmap_over_size_and_seed_pairs_equals_loop(short):
-    rig, plan, dt = short
-    widths = jnp.linspace(0.1e-3, 0.5e-3, 8)
-    seeds = jnp.arange(8)
+    dt = jnp.asarray(dt)
 
     @eqx.filter_jit
     @eqx.debug.assert_max_traces(max_traces=1)
-    def one(w, seed):
-        r = eqx.tree_at(lambda r: r.blocks[BLOCK].fault.width, rig, jnp.atleast_1d(w))
+    def one(r, seed):
         return trajectory(r, jax.random.key(seed), dt, plan)[0]
 
-    looped = np.stack([np.asarray(one(w, s)) for w, s in zip(widths, seeds)])
-    batched = np.asarray(jax.vmap(one)(widths, seeds))  # one compiled program
+    return rig, plan, dt, one
+
+
+def test_vmap_over_size_and_seed_pairs_equals_loop(short):
+    rig, _, _, one = short
+    widths = jnp.linspace(0.1e-3, 0.5e-3, 8)
+    seeds = jnp.arange(8)
+
+    def sized(w, seed):
+        return one(eqx.tree_at(lambda r: r.blocks[BLOCK].fault.width, rig, jnp.atleast_1d(w)), seed)
+
+    looped = np.stack([np.asarray(sized(w, s)) for w, s in zip(widths, seeds)])
+    batched = np.asarray(jax.vmap(sized)(widths, seeds))  # one compiled program
     np.testing.assert_allclose(batched, looped, rtol=1e-9, atol=1e-9 * np.abs(looped).max())
 
 
 def test_gradients_through_full_model_match_finite_differences(short):
-    rig, plan, dt = short
+    rig, plan, dt, one = short
     paths = {
         "res_c": lambda r: r.blocks[BLOCK].res_c,
         "ped_ky": lambda r: r.blocks[BLOCK].ped_ky,
@@ -205,9 +211,14 @@ def test_gradients_through_full_model_match_finite_differences(short):
             r = eqx.tree_at(paths[name], r, v)
         return jnp.mean(trajectory(r, jax.random.key(0), dt, plan)[0] ** 2)
 
+    def f(values):  # the loss on the vmap test's program (no new compilation)
+        r = rig
+        for name, v in values.items():
+            r = eqx.tree_at(paths[name], r, v)
+        return jnp.mean(one(r, jnp.asarray(0, dtype=int)) ** 2)
+
     x0 = {name: get(rig) for name, get in paths.items()}
     grads = eqx.filter_jit(jax.grad(loss))(x0)
-    f = eqx.filter_jit(loss)
     for name, v in x0.items():
         h = 1e-5 * float(v)
         fd = float(f({**x0, name: v + h}) - f({**x0, name: v - h})) / (2 * h)
