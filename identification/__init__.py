@@ -11,6 +11,13 @@ fault's slot width fitted too::
     rigs = [rig, jaxgear.with_fault(rig, "de", jaxgear.fault("inner", 0.18e-3))]
     space = param_space(rigs, ["blocks.de.res_k", "blocks.de.fault.width"])
     result = fit(rigs, [target_healthy, target_inner], space=space)
+
+Both accelerometers of one record (each read at its own block's sensor, from one
+simulation)::
+
+    t_de = make_target(x_de, fs, channel="de.res_y")
+    t_fe = make_target(x_fe, fs, channel="fe.res_y")
+    result = fit(rig, [(t_de, t_fe)], space=param_space(rig))
 """
 
 from jaxgear import FITTABLE as FITTABLE

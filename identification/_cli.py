@@ -191,7 +191,7 @@ def _run(a) -> None:
     except ValueError:
         raise ParameterError(f"--nperseg expects integers, got {a.nperseg!r}") from None
     channels = [None] if a.channel is None else [c.strip() for c in a.channel.split(",")]
-    if not all(channels) or len(set(channels)) != len(channels):
+    if a.channel is not None and (not all(channels) or len(set(channels)) != len(channels)):
         raise ParameterError(f"--channel {a.channel!r}: name each channel once, e.g. DE,FE")
     recs, xs, rigs, targets = [], [], [], []  # targets: per recording, one per channel
     rig_name = a.rig

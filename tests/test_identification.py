@@ -109,7 +109,7 @@ def _problem(case):
     plan, dt = jg.make_plan(DUR, FS, dt=DT, channels=(rig.sensor,))
     # the fits' own compiled programs (prior about the start, default width)
     return P._Problem(
-        (rig,), jnp.asarray(space.theta(start)), space, (target,), (plan,), (dt,), 1.0
+        (rig,), jnp.asarray(space.theta(start)), space, ((target,),), (plan,), (dt,), 1.0
     )
 
 
@@ -390,6 +390,9 @@ def no_simulation(monkeypatch):
         (["--report", "r.txt"], "must end in .json"),
         (["--plot", "p.xyz"], "unsupported format"),
         (["--method", "optx-gn", "--checkpoint", "c.npz"], "no --checkpoint"),
+        (["--channel", "DE,,FE"], "name each channel once"),
+        (["--channel", "DE,DE"], "name each channel once"),
+        (["--rig", "mfpt", "--channel", "DE,FE"], "has no block 'de'"),
     ],
 )
 def test_fit_cli_rejects_bad_options_before_simulating(
