@@ -15,7 +15,8 @@ every measured CWRU record of a folder (issue 16).
    sensor noise; the sensor gain and a shaft-rate (1x, 2x) amplitude modulation, the
    unbalance and misalignment the simulated rotor lacks, are drawn per piece when it
    is featurised (`shaft_modulation`). The store is cached under
-   ``--cache`` by the SHA-256 of the spec text: a second run reuses it.
+   ``--cache`` by the SHA-256 of the canonical spec (its values, not its comments): a
+   second run reuses it.
 2. Features, fixed a priori (no measured record is looked at to choose them): on a
    12 kHz signal (48 kHz records are decimated by 4 with an anti-alias FIR, so every
    feature is rate-independent), the squared envelope spectrum (SES) of the fast
@@ -298,13 +299,21 @@ def training_spec(rig: str | None, samples: int | None, duration: float, dt: flo
     return text
 
 
-def build_training_set(spec: str, cache: pathlib.Path, chunk: int | None, progress: bool):
-    """Build the store of ``spec`` under ``cache`` (named by the spec's SHA-256), or
-    reuse a complete one. Returns (store path, seconds spent building, reused)."""
+def store_path(spec: str, cache: pathlib.Path) -> pathlib.Path:
+    """The cached store of ``spec``: named by the SHA-256 of its canonical form, so
+    comments and spelling do not count, every value does."""
     import jaxgear as jg
 
-    digest = hashlib.sha256(spec.encode()).hexdigest()[:16]
-    store = cache / f"sim2real_{digest}.zarr"
+    digest = hashlib.sha256(jg.parse_dataset_spec(spec).canonical.encode()).hexdigest()[:16]
+    return cache / f"sim2real_{digest}.zarr"
+
+
+def build_training_set(spec: str, cache: pathlib.Path, chunk: int | None, progress: bool):
+    """Build the store of ``spec`` under ``cache`` (`store_path`), or reuse a complete
+    one. Returns (store path, seconds spent building, reused)."""
+    import jaxgear as jg
+
+    store = store_path(spec, cache)
     cache.mkdir(parents=True, exist_ok=True)
     log = store.with_suffix(".build.json")  # how long the build took, for a reused store
     if store.is_dir():
@@ -519,6 +528,7 @@ ABLATION = {
     "load (vertical)": ("blocks.de.load_y", False),
     "load (horizontal)": ("blocks.de.load_x", False),
     "fault size": ("fault_width", False),
+    "ball fault depth (its own range)": ("fault_depth", True),
     "transfer path: resonance stiffness": ("blocks.de.res_k", True),
     "transfer path: resonance damping": ("blocks.de.res_c", True),
     "housing stiffness (vertical)": ("blocks.de.ped_ky", True),
@@ -537,7 +547,8 @@ def ablation(ds, rows, y, group, chosen: str, mrows, my, *, plain_rows=None, see
     validation). Of the rest, the half whose value of the quantity lies nearest its
     median is the narrow arm (fault size: faulty samples only, the healthy ones kept;
     outer-race position: only 6 o'clock outer faults, then a random subset of the
-    same size as every arm); the reference is random halves (3 draws). Each arm
+    same size as every arm; ball fault depth: ball faults only, the others kept); the
+    reference is random halves (3 draws). Each arm
     reports its simulated-validation and (information only) measured balanced
     accuracy. ``plain_rows``: the same pieces featurised without the shaft-rate
     modulation, for its arm. No arm's result chooses anything."""
@@ -579,8 +590,13 @@ def ablation(ds, rows, y, group, chosen: str, mrows, my, *, plain_rows=None, see
         if var not in ds:
             continue
         v = value(var)
-        keep = (~faulty | narrow(np.where(faulty, v, np.nan), log)) if var == "fault_width" \
-            else narrow(v, log)  # fmt: skip
+        if var == "fault_width":  # faulty samples only, the healthy ones kept
+            keep = ~faulty | narrow(np.where(faulty, v, np.nan), log)
+        elif var == "fault_depth":  # ball faults only: a race's depth is its geometry's
+            ball = y == "ball"
+            keep = ~ball | narrow(np.where(ball, v, np.nan), log)
+        else:
+            keep = narrow(v, log)
         out["narrow"][q] = arm(keep)
     ang = value("fault_angle")
     out["narrow"]["outer-race position (6 o'clock only)"] = arm((y != "outer") | (ang < -1.5))

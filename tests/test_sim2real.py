@@ -56,6 +56,18 @@ def test_example_spec_parses():
     assert (s.n_samples, s.duration, s.dt, s.rig) == (8, 0.25, 1e-5, "cwru")
 
 
+def test_the_cache_is_keyed_by_the_specs_values_not_its_text(tmp_path):
+    s2r = _bench()
+    spec = s2r.training_spec("cwru-fitted", 16, 0.5, None)
+    same = "# a comment\n" + spec.replace("seed = 16 ", "seed = 16  # reworded\n#")
+    assert same != spec and s2r.store_path(same, tmp_path) == s2r.store_path(spec, tmp_path)
+    other = spec.replace("seed = 16 ", "seed = 17 ")
+    assert s2r.store_path(other, tmp_path) != s2r.store_path(spec, tmp_path)
+    # the ball fault's own depth range is part of the spec's values
+    d = jg.parse_dataset_spec(spec).random["fault.de.depth"]
+    assert d["by_kind"]["ball"] == {"dist": "loguniform", "low": 0.3e-6, "high": 12e-6}
+
+
 def test_cli_prints_the_named_example(capsys):
     from jaxgear.cli import main
 
