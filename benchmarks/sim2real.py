@@ -10,9 +10,10 @@ every measured CWRU record of a folder (issue 16).
    (``jaxgear/data/cwru_sim2real.toml``) with ``[dataset] rig``, ``n_samples``,
    ``duration`` and ``dt`` taken from the options: domain randomisation over speed
    and load (0-3 hp, 1720-1800 rpm; a horizontal load too), fault kind, size
-   (0.007-0.021 in), outer-race position (3, 6, 12 o'clock), slip and noise seeds, the
-   transfer path (res_k, res_c, ped_* within a stated spread), preload, excitation,
-   sensor noise; the sensor gain and a shaft-rate (1x, 2x) amplitude modulation, the
+   (0.007-0.021 in; a ball fault's depth from its own range, weak ones included),
+   outer-race position (3, 6, 12 o'clock), slip and noise seeds, the transfer path
+   (res_k, res_c, ped_* within a stated spread), preload, excitation (x/÷ 10), sensor
+   noise; the sensor gain and a shaft-rate (1x, 2x) amplitude modulation, the
    unbalance and misalignment the simulated rotor lacks, are drawn per piece when it
    is featurised (`shaft_modulation`). The store is cached under
    ``--cache`` by the SHA-256 of the canonical spec (its values, not its comments): a
