@@ -13,6 +13,8 @@ revolutions (64, i.e. 16 s at the UNSW rig's 4 Hz cage speed).
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -28,8 +30,10 @@ class SlipPattern(eqx.Module):
     knots: Float[Array, "knots balls"]
 
 
+@functools.partial(jax.jit, static_argnums=1)
 def draw_slip(key, n_balls: int) -> SlipPattern:
-    """Draw a slip pattern; the same key gives the same pattern, bit for bit."""
+    """Draw a slip pattern; the same key gives the same pattern, bit for bit (jitted:
+    one program per ball count where `draw_slips` runs eagerly)."""
     return SlipPattern(knots=jax.random.uniform(key, (N_KNOTS, n_balls)) - 0.5)
 
 

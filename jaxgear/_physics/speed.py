@@ -23,6 +23,7 @@ about shaft_hz (which keeps float32 phases accurate).
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -176,9 +177,11 @@ class SpeedTerms(eqx.Module):
     offset: Float[Array, ""]  # D at model time 0 [s]
 
 
+@jax.jit
 def speed_terms(p: SpeedProfile, t_start=0.0) -> SpeedTerms:
     """Precompute `SpeedTerms` of ``p`` for a model whose time ``t_start`` [s] is
-    record time 0 (outside the time loop)."""
+    record time 0 (outside the time loop). Jitted: called eagerly (`build_model`
+    outside a jit), it is one program per knot count, not one per operation."""
     widths = jnp.diff(p.times)
     dev = p.factors - 1.0
     on = p.sine_hz > 0
@@ -251,21 +254,38 @@ def factor_and_rate(s: SpeedTerms, t):
     return r, rate
 
 
+# The public angle and speed are jitted, one program per shape of ``t`` (and knot count):
+# called eagerly (tacho_times, Signal.shaft_angle, order tracking) their dozens of
+# small operations each compiled once per shape. ``w0`` is formed outside the jit,
+# as before, so that a Python ``shaft_hz`` is rounded the same way in float32.
+@jax.jit
+def _angle(w0, p: SpeedProfile, t, t_start):
+    s = speed_terms(p, t_start)
+    return w0 * t + w0 * jnp.vectorize(lambda x: deviation(s, x))(t)
+
+
+@jax.jit
+def _speed(shaft_hz, p: SpeedProfile, t, t_start):
+    s = speed_terms(p, t_start)
+    return shaft_hz * jnp.vectorize(lambda x: factor_and_rate(s, x)[0])(t)
+
+
+@jax.jit
+def _angle_and_speed(w0, shaft_hz, p: SpeedProfile, t, t_start):
+    """`shaft_angle` and `shaft_speed` at once (one program for a Newton step)."""
+    return _angle(w0, p, t, t_start), _speed(shaft_hz, p, t, t_start)
+
+
 def shaft_angle(shaft_hz, p: SpeedProfile, t, t_start=0.0):
     """Reference shaft angle [rad] at model time ``t`` [s] (record time t - t_start),
     zero at model time 0 (NumPy/JAX arrays; float64 where x64 is on)."""
-    s = speed_terms(p, t_start)
-    w0 = 2.0 * jnp.pi * shaft_hz
-    t = jnp.asarray(t, dtype=s.times.dtype)
-    dev = jnp.vectorize(lambda x: deviation(s, x))(t)
-    return w0 * t + w0 * dev
+    t = jnp.asarray(t, dtype=p.times.dtype)
+    return _angle(2.0 * jnp.pi * shaft_hz, p, t, t_start)
 
 
 def shaft_speed(shaft_hz, p: SpeedProfile, t, t_start=0.0):
     """Reference shaft speed [Hz] at model time ``t`` [s]."""
-    s = speed_terms(p, t_start)
-    t = jnp.asarray(t, dtype=s.times.dtype)
-    return shaft_hz * jnp.vectorize(lambda x: factor_and_rate(s, x)[0])(t)
+    return _speed(shaft_hz, p, jnp.asarray(t, dtype=p.times.dtype), t_start)
 
 
 def tacho_times(shaft_hz, p: SpeedProfile, t0: float, t1: float, t_start=0.0) -> np.ndarray:
@@ -281,9 +301,10 @@ def tacho_times(shaft_hz, p: SpeedProfile, t0: float, t1: float, t_start=0.0) ->
     target = 2 * np.pi * rev[k + 1]
     lo, hi = grid[k], grid[k + 1]
     t = 0.5 * (lo + hi)
+    w0 = 2.0 * jnp.pi * shaft_hz
     for _ in range(6):  # Newton on theta(t) - target, kept inside the bracket
-        th = np.asarray(shaft_angle(shaft_hz, p, t, t_start))
-        w = 2 * np.pi * np.asarray(shaft_speed(shaft_hz, p, t, t_start))
+        th, f = _angle_and_speed(w0, shaft_hz, p, jnp.asarray(t, p.times.dtype), t_start)
+        th, w = np.asarray(th), 2 * np.pi * np.asarray(f)
         t = np.clip(t - (th - target) / w, lo, hi)
     return t - float(t_start)
 
