@@ -2,9 +2,11 @@
 
     python benchmarks/fit_cwru_rig.py --data ../shared/data
 
-One fit to three records at once (issue 14 item 4), sharing the drive-end block's
-structure: the healthy 48 kHz record 97 (DE, band 0.5-20 kHz, Welch 1024 = 47 Hz
-bins), and the 12 kHz records 105 (inner race) and 130 (outer race @6) of the
+One fit to three records at once (issue 14 item 4), each on both accelerometers
+(``--channels DE,FE``: one simulation gives both, each read at its own block's
+sensor), sharing the structure of both bearing blocks: the healthy 48 kHz record 97
+(band 0.5-20 kHz, Welch 1024 = 47 Hz bins), and the 12 kHz records 105 (inner race)
+and 130 (outer race @6) of the
 known 0.007 in EDM faults (band 0.5-5.4 kHz, Welch 256 = 47 Hz bins), whose rigs
 carry that fault; the slot width (one, shared by both fault records) is fitted too,
 from the EDM size 0.007 in = 0.178 mm. Measured, it runs to its upper bound (half the
@@ -13,7 +15,11 @@ ball diameter): the model's impacts are weaker than the measured ones. With
 then the predicted fault lines vanish under the fitted excitation. Each record has its
 own excitation level
 (``operating.force_psd@k``, calibrated first) and its own speed (in the file).
-``--records 97`` fits the healthy record alone.
+``--records 97`` fits the healthy record alone. Sensor modes (``--modes``, per
+channel: 3 on the drive end, none on the fan end by default, to keep the fit's cost
+down) are picked from record 97's shortfall peaks and fitted with the rest. The
+housing mounts' vertical stiffness is kept at or above `MOUNT_FLOOR` (a physical
+bound: see there).
 
 Then, on fresh slip seeds: the rms log-PSD misfit of each record, and for the fault
 records 105, 130, 209 and 234 (0.021 in: the known size) `jaxgear.diagnose` of a
@@ -55,8 +61,16 @@ FILES = {
     "209": ("12k_Drive_End_IR021_0_209.mat", "inner", 0.021),
     "234": ("12k_Drive_End_OR021@6_0_234.mat", "outer", 0.021),
 }
-#: DE block parameters fitted (shared); the FE block barely reaches the DE sensor.
+#: DE block parameters fitted (shared); with the FE channel, the FE block's too.
 PATHS = [f"blocks.de.{f}" for f in jg.FITTABLE]
+FE_PATHS = [f"blocks.fe.{f}" for f in jg.FITTABLE]
+#: Lowest housing-mount stiffness ``ped_ky`` a fit may reach [N/m] ([A], a physical
+#: bound, not a search range): the model's shaft link is a stressed spring, so a soft
+#: mount sheds the rotor's weight onto the other bearing. At 5e7 N/m the drive-end
+#: bearing still carries 27 N of its 29.4 N lever-rule share; the previous fit, bounded
+#: only by its search box, ran to 2e6 N/m (5 N left), and an outer-race fault at 6
+#: o'clock then made almost no line.
+MOUNT_FLOOR = 5e7
 
 
 def _rig_for(base, rec, kind, width):
@@ -81,6 +95,17 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--dt", type=float, default=6e-6)
     ap.add_argument("--fixed-width", action="store_true", help="keep the 0.007 in slot width fixed")
+    ap.add_argument(
+        "--channels", default="DE,FE", help="accelerometers fitted per record (DE,FE or DE)"
+    )
+    ap.add_argument(
+        "--modes",
+        default="3,0",
+        help="sensor modes picked per channel from record 97 (one number per channel)",
+    )
+    ap.add_argument(
+        "--mount-floor", type=float, default=MOUNT_FLOOR, help="lowest ped_ky [N/m] (5e7)"
+    )
     ap.add_argument("--check-s", type=float, default=0.5, help="s per fresh seed, PSD misfit")
     ap.add_argument("--predict-s", type=float, default=1.0, help="s simulated for diagnose")
     ap.add_argument("--predict", default="105,130,209,234")
@@ -94,6 +119,11 @@ def main() -> None:
     d48, d12 = (float(v) for v in a.durations.split(","))
     t_all = time.perf_counter()
 
+    channels = [c.strip().upper() for c in a.channels.split(",")]
+    n_modes = [int(v) for v in a.modes.split(",")]
+    if channels[0] != "DE" or not set(channels) <= {"DE", "FE"} or len(n_modes) != len(channels):
+        sys.exit("--channels must be DE or DE,FE, with one --modes number per channel")
+    dofs = [f"{c.lower()}.res_y" for c in channels]
     base = jg.rig("cwru")
     rigs, targets, recs, durations = [], [], {}, []
     for n in names:
@@ -101,28 +131,58 @@ def main() -> None:
         rec = jg.load_recording(data / file, channel="DE")
         recs[n] = rec
         band, nps = _settings(rec.fs)
-        target = idf.make_target(rec.accel, rec.fs, band=band, nperseg=nps)
+        record = tuple(
+            idf.make_target(
+                jg.load_recording(data / file, channel=c).accel,
+                rec.fs,
+                band=band,
+                nperseg=nps,
+                channel=dof,
+            )
+            for c, dof in zip(channels, dofs)
+        )
         d = d48 if rec.fs > 24000 else d12
         r = _rig_for(base, rec, kind, None if size is None else size * INCH)
         r = idf.with_excitation(r, 0.45 * rec.fs)
-        r = idf.calibrate_excitation(r, target, duration=d, dt=a.dt)
+        r = idf.calibrate_excitation(r, record[0], duration=d, dt=a.dt)
         rigs.append(r)
-        targets.append(target)
+        targets.append(record)
         durations.append(d)
+    # sensor modes of each channel's block, picked from the healthy record, shared
+    for t, n_b in zip(targets[0], n_modes):
+        block = t.channel.split(".")[0]
+        modes = idf.add_modes(rigs[0], t, n_b, duration=durations[0], dt=a.dt).blocks[block].modes
+        rigs = [jg.with_modes(r, block, modes) for r in rigs]
+        print(f"{block}: modes at " + ", ".join(
+            f"{float(m.freq_hz):.0f} Hz" for m in modes.values()), file=sys.stderr)  # fmt: skip
+    rigs = [
+        idf.calibrate_excitation(r, t[0], duration=d, dt=a.dt)
+        for r, t, d in zip(rigs, targets, durations)
+    ]
     several = len(rigs) > 1
-    paths = list(PATHS)
+    paths = list(PATHS) + (FE_PATHS if "FE" in channels else [])
+    paths += [p for p in jg.fittable_paths(rigs[0]) if ".modes." in p]
     if several:
         paths += [f"operating.force_psd@{k}" for k in range(len(rigs))]
         if not a.fixed_width:
             paths.append("blocks.de.fault.width")
     else:
         paths.append("operating.force_psd")
-    space = idf.param_space(rigs if several else rigs[0], paths)
-    print(f"fitting {space.size} parameters to records {', '.join(names)}", file=sys.stderr)
+    floors = {}
+    for p in paths:
+        if p.endswith(".ped_ky"):
+            start = float(jg.get_path(rigs[0], p))
+            floors[p] = (min(a.mount_floor, start), start * 100.0)
+    space = idf.param_space(rigs if several else rigs[0], paths, bounds=floors)
+    print(
+        f"fitting {space.size} parameters to records {', '.join(names)}, channels "
+        f"{', '.join(channels)}",
+        file=sys.stderr,
+    )
     t0 = time.perf_counter()
     res = idf.fit(
         rigs if several else rigs[0],
-        targets if several else targets[0],
+        targets,
         space=space,
         steps=a.steps,
         duration=durations if several else durations[0],
@@ -140,38 +200,45 @@ def main() -> None:
     # the shipped file: record 97's fitted rig (healthy, excitation on)
     header = (
         "# CWRU rig fitted by benchmarks/fit_cwru_rig.py to ../shared/data/cwru records "
-        f"{', '.join(names)} (DE)\n# {res.message}\n# report: docs/fit_cwru_rig.json; "
+        f"{', '.join(names)} ({'+'.join(channels)})\n# {res.message}\n# report: "
+        "docs/fit_cwru_rig.json; "
         "load with jaxgear.rig('cwru', fitted=True)\n"
     )
     pathlib.Path(a.out).write_text(header + jg.to_toml(fitted[0]))
 
-    # fresh seeds: rms log-PSD misfit per fitted record (seeds 1000+)
+    # fresh seeds: rms log-PSD misfit per fitted record and channel (seeds 1000+)
     misfit = {}
+    extra = tuple(d for d in dofs if d != "de.res_y")
     for k, n in enumerate(names):
-        rec, t = recs[n], targets[k]
-        sims = np.stack(
-            [
-                jg.simulate(fitted[k], duration=a.check_s, fs=rec.fs, dt=a.dt, seed=1000 + s).accel
-                for s in range(a.seeds)
-            ]
-        )
-        start = np.stack(
-            [
-                jg.simulate(rigs[k], duration=a.check_s, fs=rec.fs, dt=a.dt, seed=1000 + s).accel
-                for s in range(a.seeds)
-            ]
-        )
-        x = rec.accel
-        before = idf.log_psd_distance(start, x, rec.fs, t.band, t.nperseg[0])
-        after = idf.log_psd_distance(sims, x, rec.fs, t.band, t.nperseg[0])
-        misfit[n] = {
-            "band_hz": list(t.band),
-            "nperseg": t.nperseg[0],
-            "resolution_hz": rec.fs / t.nperseg[0],
-            "rms_db_start": math.sqrt(before),
-            "rms_db_fitted": math.sqrt(after),
-        }
-        print(f"record {n}: rms misfit {before**0.5:.2f} -> {after**0.5:.2f} dB", file=sys.stderr)
+        rec = recs[n]
+        sims, starts = [], []
+        for s in range(a.seeds):
+            for r, out in ((fitted[k], sims), (rigs[k], starts)):
+                sig = jg.simulate(
+                    r, duration=a.check_s, fs=rec.fs, dt=a.dt, seed=1000 + s, channels=extra
+                )
+                out.append({d: np.asarray(sig.channels[d]) for d in dofs})
+        misfit[n] = {"channels": {}}
+        for c, t in zip(channels, targets[k]):
+            x = jg.load_recording(data / FILES[n][0], channel=c).accel
+            sim = np.stack([m[t.channel] for m in sims])
+            start = np.stack([m[t.channel] for m in starts])
+            before = idf.log_psd_distance(start, x, rec.fs, t.band, t.nperseg[0])
+            after = idf.log_psd_distance(sim, x, rec.fs, t.band, t.nperseg[0])
+            entry = {
+                "band_hz": list(t.band),
+                "nperseg": t.nperseg[0],
+                "resolution_hz": rec.fs / t.nperseg[0],
+                "rms_db_start": math.sqrt(before),
+                "rms_db_fitted": math.sqrt(after),
+            }
+            misfit[n]["channels"][c] = entry
+            if c == "DE":
+                misfit[n].update(entry)  # the issue's target reads the DE channel
+            print(
+                f"record {n} {c}: rms misfit {before**0.5:.2f} -> {after**0.5:.2f} dB",
+                file=sys.stderr,
+            )
 
     # predictions beside the measured fault records
     healthy = fitted[0]
@@ -216,11 +283,16 @@ def main() -> None:
 
     edm = 0.007 * INCH
     out = {
-        "case": "CWRU rig fitted to records " + ", ".join(names) + " at once (DE)",
+        "case": "CWRU rig fitted to records "
+        + ", ".join(names)
+        + f" at once ({'+'.join(channels)})",
         "command": "python benchmarks/fit_cwru_rig.py " + " ".join(sys.argv[1:]),
         "settings": {
             "records": names,
             "durations_s": durations,
+            "channels": channels,
+            "modes_per_channel": n_modes,
+            "mount_floor_n_per_m": a.mount_floor,
             "seeds": a.seeds,
             "steps": a.steps,
             "dt": a.dt,

@@ -10,6 +10,7 @@ problem serving both recovery tests.
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pytest
 
@@ -149,3 +150,26 @@ def test_fitted_cwru_rig_ships_with_the_package():
     jg.validate_rig(fitted)
     with pytest.raises(jg.ParameterError, match="no fitted parameters"):
         jg.rig("unsw", fitted=True)
+
+
+def test_fitted_cwru_rig_loads_its_drive_end_bearing():
+    """Statics of the shipped fit: the drive-end bearing carries most of its lever-rule
+    share of the rotor's weight (shaft mass x g = 29.4 N) and its load zone is at the
+    bottom. The fit's housing mounts are bounded below (benchmarks/fit_cwru_rig.py,
+    MOUNT_FLOOR) because the model's shaft link is a stressed spring: the previous
+    shipped fit, unbounded, took the drive-end mount to 2e6 N/m and left 5.2 N on that
+    bearing, and an outer-race fault at 6 o'clock then made almost no line."""
+    rig = jg.rig("cwru", fitted=True)
+
+    @jax.jit
+    def static_fy(rig):
+        model = jg.build_model(rig, jg.draw_slips(rig, jax.random.key(0)))
+        q, ok = jg.equilibrium(model)
+        return model.contact_forces(0.0, q, 0 * q, faults=False)[2:4], ok  # de, fe (y)
+
+    fy, ok = static_fy(rig)
+    assert bool(ok)
+    fy = np.asarray(fy)
+    share = float(rig.blocks["de"].shaft_mass) * float(rig.operating.gravity)
+    assert -fy[0] > 0.7 * share, fy
+    assert np.all(fy < 0), fy
