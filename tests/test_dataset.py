@@ -640,3 +640,15 @@ def test_example_spec_builds_in_full(tmp_path):
     assert bool(ds["ok"].values.all()) and np.isfinite(ds["signals"].values).all()
     loads = ds["load"].values
     assert loads.min() >= 120.0 and loads.max() <= 280.0
+
+
+def test_canonical_form_tells_rigs_apart_by_their_values():
+    """Two specs alike but for the base rig's values (the nominal CWRU rig and the
+    shipped fit, whose name resolves to the same 'cwru') build different datasets, so
+    their canonical forms (the store's identity on --resume, the sim-to-real cache key)
+    differ; the same spec twice, or with other comments, has one canonical form."""
+    text = jg.example_dataset_spec("cwru-sim2real")
+    fitted = jg.parse_dataset_spec(text)
+    nominal = jg.parse_dataset_spec(text.replace('rig = "cwru-fitted"', 'rig = "cwru"'))
+    assert fitted.canonical != nominal.canonical
+    assert jg.parse_dataset_spec("# another comment\n" + text).canonical == fitted.canonical

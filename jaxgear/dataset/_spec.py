@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import functools
+import hashlib
 import json
 import math
 import os
@@ -179,6 +180,9 @@ class DatasetSpec:
             "random": {k: self.random[k] for k in sorted(self.random)},
         }
         data["dataset"]["channels"] = list(self.channels)
+        # the base rig's values, not only its name: a rig file that changes (the
+        # shipped fitted rig, refitted) must not match a store built from the old one
+        data["dataset"]["base_rig_sha256"] = _rig_digest(self.base)
         return json.dumps(data, sort_keys=False)
 
     def chunk_size(self, chunk: int | None = None) -> int:
@@ -195,6 +199,14 @@ class DatasetSpec:
 
         with jax.enable_x64(True):  # dataset rigs and signals are always float64
             return _build_layout(self)
+
+
+def _rig_digest(rig: Rig) -> str:
+    """SHA-256 of a rig's structure and every parameter value (float64 bytes)."""
+    h = hashlib.sha256(str(jax.tree.structure(rig)).encode())
+    for leaf in jax.tree.leaves(rig):
+        h.update(np.asarray(leaf, dtype=float).tobytes())
+    return h.hexdigest()
 
 
 def _jsonable(v):
