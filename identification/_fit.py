@@ -112,8 +112,7 @@ def _channels(rig: Rig, rec: tuple[SpectralTarget, ...], k: int | None) -> tuple
         if c not in dofs:
             raise ParameterError(
                 f"target channel {c!r}{which} is not a DOF of rig {rig.name!r}; sensor "
-                f"DOFs are the blocks' res_y: "
-                + ", ".join(f"{b}.res_y" for b in rig.blocks)
+                f"DOFs are the blocks' res_y: " + ", ".join(f"{b}.res_y" for b in rig.blocks)
             )
     if len(set(names)) != len(names):
         raise ParameterError(f"two targets{which} are read at the same channel: {names}")
@@ -260,9 +259,10 @@ def fit(
     resample = (method == "adam") if resample is None else resample
     if resample and method != "adam":
         raise ParameterError("resample=True needs method='adam'")
-    plans, dts = [], []
+    plans, dts, channel_names = [], [], []
     for k, (r, rec, d) in enumerate(zip(rigs, targets, durations)):
         channels = _channels(r, rec, k if len(targets) > 1 else None)
+        channel_names.append(list(channels))
         plan, dt_used = make_plan(d, rec[0].fs, dt=dt, settle=settle, channels=channels)
         need = max(n for t in rec for n in t.nperseg)
         if plan.n_out < need:
@@ -412,22 +412,14 @@ def fit(
         fitted_rigs.append(r)
     per_record = {}
     n_targets = sum(len(rec) for rec in targets)
-    if n_targets > 1:
-        final_targets = np.asarray(_loss(problem, theta, fixed)[2])
+    if n_targets > 1:  # the loss of each target, grouped by record
         ends = np.cumsum([len(rec) for rec in targets])[:-1]
-        per_record = {
-            "initial": [float(v.sum()) for v in np.split(np.asarray(initial_records), ends)],
-            "final": [float(v.sum()) for v in np.split(final_targets, ends)],
-        }
+        initial = [[float(v) for v in part] for part in np.split(np.asarray(initial_records), ends)]
+        final_t = np.asarray(_loss(problem, theta, fixed)[2])
+        final = [[float(v) for v in part] for part in np.split(final_t, ends)]
+        per_record = {"initial": [sum(c) for c in initial], "final": [sum(c) for c in final]}
         if n_targets > len(targets):  # several channels: each channel's loss too
-            names = [_channels(r, rec, None) for r, rec in zip(rigs, targets)]
-            per_record["channels"] = [list(c) for c in names]
-            per_record["channel_initial"] = [
-                [float(v) for v in part] for part in np.split(np.asarray(initial_records), ends)
-            ]
-            per_record["channel_final"] = [
-                [float(v) for v in part] for part in np.split(final_targets, ends)
-            ]
+            per_record.update(channels=channel_names, channel_initial=initial, channel_final=final)
     message = ("converged: " if main["converged"] else "not converged: ") + main["reason"]
     return FitResult(
         rig=fitted_rigs[0],

@@ -20,19 +20,27 @@ import numpy as np
 from .._errors import ParameterError
 
 
+def _step(nperseg: int, overlap: float) -> int:
+    """Hop between STFT segments [samples]."""
+    return max(1, int(nperseg * (1 - overlap)))
+
+
+def _starts(n: int, nperseg: int, step: int) -> np.ndarray:
+    """Start index of each STFT segment of an n-sample record."""
+    return np.arange(1 + (n - nperseg) // step) * step
+
+
 def _stft_power(x, nperseg: int, overlap: float):
     """|STFT|^2 with a Hann window: (segment start indices, power (segments, bins))."""
     x = jnp.asarray(x)
-    step = max(1, int(nperseg * (1 - overlap)))
-    starts = np.arange(1 + (x.shape[-1] - nperseg) // step) * step
-    return starts, _power(x, nperseg, step)
+    step = _step(nperseg, overlap)
+    return _starts(x.shape[-1], nperseg, step), _power(x, nperseg, step)
 
 
 # one jitted program per record length (eager operations would each compile per length)
 @functools.partial(jax.jit, static_argnums=(1, 2))
 def _power(x, nperseg: int, step: int):
-    starts = np.arange(1 + (x.shape[-1] - nperseg) // step) * step
-    idx = starts[:, None] + np.arange(nperseg)[None, :]
+    idx = _starts(x.shape[-1], nperseg, step)[:, None] + np.arange(nperseg)[None, :]
     return jnp.abs(jnp.fft.rfft(x[idx] * np.hanning(nperseg), axis=-1)) ** 2
 
 
@@ -44,8 +52,7 @@ def _sk(x, nperseg: int, step: int):
 
 def spectral_kurtosis(x, fs: float, nperseg: int = 256, overlap: float = 0.75):
     """STFT-based spectral kurtosis; returns (frequencies [Hz], SK) (JAX, jit-safe)."""
-    step = max(1, int(nperseg * (1 - overlap)))
-    return np.fft.rfftfreq(nperseg, 1.0 / fs), _sk(jnp.asarray(x), nperseg, step)
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), _sk(jnp.asarray(x), nperseg, _step(nperseg, overlap))
 
 
 def spectrogram(x, fs: float, nperseg: int = 256, overlap: float = 0.75):

@@ -19,6 +19,11 @@ import numpy as np
 from jaxtyping import Array, Float
 
 
+def _hann(n: int) -> np.ndarray:
+    """Periodic Hann window (scipy's default for welch)."""
+    return 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)
+
+
 def welch_psd(
     x: Float[Array, " n"], fs: float, nperseg: int = 4096, overlap: float = 0.5
 ) -> tuple[np.ndarray, Float[Array, " f"]]:
@@ -32,9 +37,8 @@ def welch_psd(
     x = jnp.asarray(x)
     nperseg = min(int(nperseg), x.shape[-1])
     step = nperseg - int(overlap * nperseg)
-    win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(nperseg) / nperseg)
     # fs * sum(win^2) in Python floats, as before: the program does not depend on fs
-    scale = jnp.asarray(fs * np.sum(win**2), dtype=x.dtype)
+    scale = jnp.asarray(fs * np.sum(_hann(nperseg) ** 2), dtype=x.dtype)
     return np.fft.rfftfreq(nperseg, 1.0 / fs), _welch(x, scale, nperseg, step)
 
 
@@ -43,10 +47,9 @@ def _welch(x, scale, nperseg: int, step: int):
     """Mean of the segments' one-sided periodograms, divided by ``scale``."""
     n_seg = 1 + (x.shape[-1] - nperseg) // step
     idx = np.arange(n_seg)[:, None] * step + np.arange(nperseg)[None, :]
-    win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(nperseg) / nperseg)
     seg = x[..., idx]
     seg = seg - jnp.mean(seg, axis=-1, keepdims=True)
-    spec = jnp.abs(jnp.fft.rfft(seg * win, axis=-1)) ** 2 / scale
+    spec = jnp.abs(jnp.fft.rfft(seg * _hann(nperseg), axis=-1)) ** 2 / scale
     spec = spec.at[..., 1:].multiply(2.0)
     if nperseg % 2 == 0:
         spec = spec.at[..., -1].multiply(0.5)  # the Nyquist bin is not doubled
