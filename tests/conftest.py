@@ -58,24 +58,35 @@ def data_dir():
     return DATA
 
 
-#: Files whose tests take minutes (mostly compilation), started first so that the two
-#: test processes finish together instead of one running a long file at the end
-#: (measured with ``--durations``; the order of everything else is kept).
+#: Files in decreasing order of their time in a full run (--durations, stop 25's run on 2
+#: cores, an empty compilation cache): each test process takes the longest file left, so
+#: the two finish together instead of one running a long file at the end while the
+#: other idles. Files not named keep their order, after these. xdist keeps this order
+#: only with ``--no-loadscope-reorder`` (pyproject's addopts); by default it sorts whole
+#: files by their number of tests, which put the one-test notebooks and the UNSW fit
+#: last (170 s of one process idle at the end, measured).
 _LONG_FIRST = (
-    "test_identification_unsw.py",
-    "03_fit_to_a_test_rig.ipynb",
-    "test_identification_multi.py",
-    "02_fault_types_and_sizes.ipynb",
-    "test_identification.py",
-    "test_unsw.py",
-    "01_paper_ball_fault.ipynb",
-    "test_dataset.py",
-    "04_monte_carlo_dataset.ipynb",
-    "test_readme_examples.py",
-    "05_sim_to_real.ipynb",
-    "test_sim2real.py",
-    "test_unsw_linear.py",
-    "06_run_up.ipynb",
+    "test_identification.py",  # 221 s
+    "03_fit_to_a_test_rig.ipynb",  # 166 s
+    "test_identification_unsw.py",  # 124 s
+    "test_unsw.py",  # 110 s
+    "test_identification_multi.py",  # 100 s
+    "test_simulate.py",  # 88 s
+    "02_fault_types_and_sizes.ipynb",  # 87 s
+    "test_dataset.py",  # 87 s
+    "test_speed.py",  # 83 s
+    "test_readme_examples.py",  # 78 s
+    "test_sensor_modes.py",  # 72 s
+    "04_monte_carlo_dataset.ipynb",  # 68 s
+    "test_diagnostics.py",  # 68 s
+    "test_identification_channels.py",  # 60 s
+    "test_reference.py",  # 57 s
+    "01_paper_ball_fault.ipynb",  # 57 s
+    "test_sim2real.py",  # 37 s
+    "test_model.py",  # 35 s
+    "06_run_up.ipynb",  # 35 s
+    "05_sim_to_real.ipynb",  # 28 s
+    "test_unsw_linear.py",  # 22 s
 )
 
 
