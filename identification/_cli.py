@@ -358,7 +358,7 @@ def _run(a) -> None:
             "is 'not converged' and no uncertainty is reported: raise --steps or change "
             "the start"
         )
-    final, post = res.rig, None
+    out_rig, post = res.rig, None
     if a.post_modes:
         say(
             f"jaxgear: refitting {a.post_modes} sensor mode(s) per channel as a post-filter "
@@ -372,7 +372,7 @@ def _run(a) -> None:
             seed=a.seed,
             fit_level=False,
         )
-        final, post = mf.rig, mf.report()
+        out_rig, post = mf.rig, mf.report()
         first = mf.history[0]["rms_db"]
         for c, v in mf.rms_db.items():
             say(f"  post-filter {c}: rms {first[c]:.2f} -> {v:.2f} dB (closed form)")
@@ -382,7 +382,7 @@ def _run(a) -> None:
         )
     written: list = []  # (temporary, final): renamed only when everything succeeded
     try:
-        _write_outputs(a, recs, xs, rigs, targets, res, written, faults, final, post)
+        _write_outputs(a, recs, xs, rigs, targets, res, written, faults, out_rig, post)
     except BaseException:
         for tmp, _ in written:
             if os.path.exists(tmp):
@@ -393,8 +393,8 @@ def _run(a) -> None:
         say(f"jaxgear: wrote {final}")
 
 
-def _write_outputs(a, recs, xs, rigs, targets, res, written, faults, final, post) -> None:
-    """The fitted rig ``final`` (``res.rig``, or with ``--post-modes`` its refitted
+def _write_outputs(a, recs, xs, rigs, targets, res, written, faults, out_rig, post) -> None:
+    """The fitted rig ``out_rig`` (``res.rig``, or with ``--post-modes`` its refitted
     modes), the report (with ``post``, the post-filter's report) and the plot."""
     import time
 
@@ -418,7 +418,7 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults, final, post
             fh.write(f"# the rig of the first record, {os.path.basename(a.measured[0])}\n")
         if post is not None:
             fh.write(f"# sensor modes refitted as a post-filter (--post-modes {a.post_modes})\n")
-        fh.write(jg.to_toml(final))
+        fh.write(jg.to_toml(out_rig))
     if a.report:
         rep = {
             "measured": a.measured[0] if len(a.measured) == 1 else list(a.measured),
@@ -447,7 +447,7 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults, final, post
         keys = jax.random.split(jax.random.key(a.seed + 12345), a.seeds)
         run = eqx.filter_jit(jg.trajectory)
         sims = []
-        for r in (rig, final):
+        for r in (rig, out_rig):
             acc = [np.asarray(run(r, k, jnp.asarray(dt), plan)[0][:, 0]) for k in keys]
             sims.append(np.stack(acc))
         tmp = _tmp_name(a.plot)
