@@ -376,9 +376,11 @@ def _run(a) -> None:
         first = mf.history[0]["rms_db"]
         for c, v in mf.rms_db.items():
             say(f"  post-filter {c}: rms {first[c]:.2f} -> {v:.2f} dB (closed form)")
+        n_pairs = sum(len(p) for p in post["cancelling_pairs"].values())
         say(
             f"jaxgear: post-filter: {mf.message.rstrip('.')}; {post['modes_at_bounds']} of "
-            f"{sum(len(m) for m in post['modes'].values())} modes at a bound (not identified)"
+            f"{sum(len(m) for m in post['modes'].values())} modes at a bound and "
+            f"{n_pairs} cancelling pair(s) (not identified)"
         )
     written: list = []  # (temporary, final): renamed only when everything succeeded
     try:

@@ -72,6 +72,7 @@ from jaxgear import (
 from ._excite import _run
 from ._fit import _records
 from ._losses import SpectralTarget
+from ._modes import mode_name
 
 #: Damping ratios a fitted mode may take [A].
 ZETA_BOUNDS = (0.002, 0.3)
@@ -105,7 +106,9 @@ class ModeFit:
         freq_bounds_hz: the frequencies the modes were allowed [Hz].
 
     A mode that ends at a bound (`report`'s ``at_bounds``) is not identified: the fit
-    wanted it beyond what the bounds take as physical.
+    wanted it beyond what the bounds take as physical. Nor are the two modes of a
+    cancelling pair (`report`'s ``cancelling_pairs``, by block: opposite gains, each
+    within the other's half-power band; `_cancelling_pairs`).
     """
 
     rigs: list
@@ -138,8 +141,10 @@ class ModeFit:
                 for k, m in sorted(held.items(), key=lambda km: float(km[1].freq_hz))
             }
         n_bound = sum(bool(m["at_bounds"]) for ms in modes.values() for m in ms.values())
+        pairs = {b: _cancelling_pairs(ms) for b, ms in modes.items()}
         return {
             "modes_at_bounds": n_bound,
+            "cancelling_pairs": {b: p for b, p in pairs.items() if p},
             "channels": list(self.channels),
             "level_db": list(self.level_db),
             "rms_db": self.rms_db,
@@ -148,6 +153,23 @@ class ModeFit:
             "message": self.message,
             "modes": modes,
         }
+
+
+def _cancelling_pairs(modes: dict) -> list[list[str]]:
+    """Pairs of a block's modes (`report`'s dicts, by name) of opposite gain whose
+    frequencies differ by less than the smaller damping ratio (relative, in log
+    frequency): each lies within the other's half-power band, so the PSD cannot tell
+    the pair from one mode, and together they draw a dipole (a peak beside a notch)
+    that fits fine structure with gains no single mode has. Neither is identified."""
+    names = sorted(modes, key=lambda k: modes[k]["freq_hz"])
+    out = []
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            ma, mb = modes[a], modes[b]
+            close = math.log(mb["freq_hz"] / ma["freq_hz"]) < min(ma["zeta"], mb["zeta"])
+            if close and ma["gain"] * mb["gain"] < 0:
+                out.append([a, b])
+    return out
 
 
 def _at_bounds(mode: SensorMode, freq_bounds) -> list[str]:
@@ -182,11 +204,11 @@ def _counts(n, blocks) -> dict:
 
     if ok(n):
         return dict.fromkeys(blocks, n)
-    if isinstance(n, dict) and set(n) == set(blocks) and all(ok(k) for k in n.values()):
-        return {b: n[b] for b in blocks}
+    if isinstance(n, dict) and set(n) <= set(blocks) and all(ok(k) for k in n.values()):
+        return {b: n.get(b, 0) for b in blocks}  # a block the dict leaves out gets none
     raise ParameterError(
         f"the number of modes must be an integer >= 0, or a dict of them by block "
-        f"({', '.join(blocks)}), got {n!r}"
+        f"(some of {', '.join(blocks)}; a block left out gets none), got {n!r}"
     )
 
 
@@ -456,7 +478,7 @@ def fit_modes(
     for b, (freq, zeta, gain) in fitted.items():
         order = np.argsort(np.asarray(freq))
         modes[b] = {
-            f"m{j + 1}": SensorMode(
+            mode_name(j, len(order)): SensorMode(
                 freq_hz=float(freq[i]), zeta=float(zeta[i]), gain=float(gain[i])
             )
             for j, i in enumerate(order)

@@ -35,6 +35,13 @@ from jaxgear import (
 from ._excite import _run  # one jitted trajectory for both one-shot simulations
 from ._losses import SpectralTarget, _psd_db
 
+
+def mode_name(k: int, n: int) -> str:
+    """The name of the ``k``-th (from 0) of ``n`` modes, in order of frequency: ``m1``,
+    ``m2``, ..., zero-padded to the width of ``n`` (``m01`` .. ``m12``), so that the
+    names sort as the frequencies do (a pytree's dict keys are sorted as strings)."""
+    return f"m{k + 1:0{len(str(n))}d}"
+
 #: Smallest shortfall peak taken for a mode [dB above its surroundings].
 MIN_PROMINENCE_DB = 3.0
 #: Closest two modes may start, as a fraction of the band's width.
@@ -97,10 +104,10 @@ def add_modes(
     peaks, props = scipy.signal.find_peaks(gap, prominence=MIN_PROMINENCE_DB, distance=spacing)
     peaks = peaks[np.argsort(gap[peaks])[::-1][:n]]
     modes = {}
-    for k, i in enumerate(sorted(peaks, key=lambda j: f[j])):
+    for k, i in enumerate(ordered := sorted(peaks, key=lambda j: f[j])):
         p_meas, p_sim = 10 ** (meas[i] / 10), 10 ** (np.asarray(sim_db)[mask][i] / 10)
         p_ped = 10 ** (np.asarray(ped_db)[mask][i] / 10)
         gain = float(np.sqrt(max(p_meas - p_sim, 0.0) / max(p_ped, 1e-300)))
         zeta = _half_power_zeta(f, meas, i)
-        modes[f"m{k + 1}"] = SensorMode(freq_hz=float(f[i]), zeta=zeta, gain=gain)
+        modes[mode_name(k, len(ordered))] = SensorMode(freq_hz=float(f[i]), zeta=zeta, gain=gain)
     return with_modes(rig, block, modes)

@@ -515,6 +515,7 @@ def test_fit_cli_post_modes_writes_the_refitted_rig(data_dir, tmp_path, capsys, 
     assert seen["kw"]["duration"] == 1.0
     err = capsys.readouterr().err
     assert "post-filter de.res_y: rms 5.00 -> 2.00 dB" in err
+    assert "0 of 1 modes at a bound and 0 cancelling pair(s) (not identified)" in err
     back = jg.load_config((tmp_path / "f.toml").read_text())
     assert float(back.blocks["de"].modes["m1"].freq_hz) == pytest.approx(4000.0)
     rep = json.loads((tmp_path / "r.json").read_text())

@@ -116,6 +116,38 @@ def test_modes_survive_toml_and_are_validated():
         jg.validate_rig(jg.set_path(rig, "blocks.de.modes.m1.freq_hz", -1.0))
 
 
+def test_mode_names_sort_as_their_frequencies_and_counts_may_name_some_blocks():
+    from identification._modefit import _counts
+    from identification._modes import mode_name
+
+    names = [mode_name(k, 12) for k in range(12)]  # in order of frequency
+    assert names[0] == "m01" and names[-1] == "m12" and names == sorted(names)
+    assert [mode_name(k, 3) for k in range(3)] == ["m1", "m2", "m3"]  # shipped rigs' names
+    assert _counts({"de": 2}, ["de", "fe"]) == {"de": 2, "fe": 0}  # a block left out: none
+    assert _counts(3, ["de", "fe"]) == {"de": 3, "fe": 3}
+    for bad in ({"xx": 1}, {"de": -1}, {"de": True}, 1.5):
+        with pytest.raises(jg.ParameterError, match="a block left out gets none"):
+            _counts(bad, ["de", "fe"])
+
+
+def test_report_flags_a_cancelling_pair_of_modes():
+    import identification as idf
+
+    modes = {
+        "m1": SensorMode(4000.0, 0.03, 2.0),
+        "m2": SensorMode(4040.0, 0.03, -1.8),  # 1 % away, inside m1's half-power band
+        "m3": SensorMode(4040.0 * 1.05, 0.03, -1.0),  # 5 % from m2: resolved
+        "m4": SensorMode(7000.0, 0.05, 1.0),
+        "m5": SensorMode(7100.0, 0.05, 1.0),  # close but of the same sign: one broad mode
+    }
+    fit = idf.ModeFit(
+        rigs=[jg.with_modes(jg.rig("cwru"), "de", modes)], channels=("de.res_y",),
+        level_db=[0.0], rms_db={"de.res_y": 2.0}, history=[], converged=True,
+        message="ftol", freq_bounds_hz=(500.0, 26000.0),
+    )  # fmt: skip
+    assert fit.report()["cancelling_pairs"] == {"de": [["m1", "m2"]]}
+
+
 def test_add_modes_finds_a_known_mode_from_its_spectrum():
     """A 'measured' record of the excited CWRU rig with a 3 kHz mode (gain 4): peak
     picking on the model without it starts a mode within a PSD bin of 3 kHz."""
