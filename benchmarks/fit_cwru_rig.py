@@ -23,9 +23,11 @@ housing mounts' vertical stiffness at or above a floor (off by default: see
 `MOUNT_FLOOR`).
 
 Then, on fresh slip seeds: the rms log-PSD misfit of each record, and for the fault
-records 105, 130, 209 and 234 (0.021 in: the known size) `jaxgear.diagnose` of a
-simulation with the fitted rig beside the measured record (verdict, kurtogram band,
-fault-family score: issue 14's targets). Writes the fitted rig of record 97 (the
+records 105, 130, 209 and 234 the predictions of the healthy fitted rig (the one
+shipped) with each record's known fault (kind and EDM size), read by `jaxgear.diagnose`
+beside the measured record at equal length (verdict, kurtogram band, fault-family
+score: issue 14's targets; `benchmarks/predict_cwru_faults.py`, which runs them alone
+on any rig). Writes the fitted rig of record 97 (the
 healthy rig, excitation on) to ``--out`` and the report to ``--json``.
 
 Cost: short simulated durations (``--durations``) and ``--dt 6e-6`` (the CI step; at
@@ -327,46 +329,12 @@ def main() -> None:
                 file=sys.stderr,
             )
 
-    # predictions beside the measured fault records
-    healthy = fitted[0]
-    geometry = healthy.blocks["de"].geometry
-    preds = {}
-    for n in a.predict.split(","):
-        file, kind, size = FILES[n]
-        rec = recs.get(n) or jg.load_recording(data / file, channel="DE")
-        w = size * INCH
-        if width is not None and size == 0.007:
-            w = width  # the fitted 0.007 in slot
-        if n in names:
-            r = fitted[names.index(n)]
-        else:  # another size: the healthy fit's structure and a 12 kHz record's level
-            r = _rig_for(healthy, rec, kind, w)
-            ref = next((fitted[i] for i, m in enumerate(names) if FILES[m][1] == kind), None)
-            if ref is not None:
-                r = jg.set_path(r, "operating.force_psd", float(ref.operating.force_psd))
-                r = jg.set_path(r, "operating.force_band", float(ref.operating.force_band))
-        sim = jg.simulate(r, duration=a.predict_s, fs=rec.fs, dt=a.dt, seed=5)
-        shaft = float(rec.shaft_hz)
-        dm = jg.diagnose(rec.accel, rec.fs, geometry, shaft)
-        ds = jg.diagnose(sim.accel, sim.fs, geometry, shaft)
-        lo, hi = max(dm.band_hz[0], ds.band_hz[0]), min(dm.band_hz[1], ds.band_hz[1])
-        preds[n] = {
-            "record": file,
-            "fault": kind,
-            "width_m": w,
-            "fitted_record": n in names,
-            "measured": {"verdict": dm.verdict, "band_hz": dm.band_hz, "scores": dm.scores},
-            "simulated": {"verdict": ds.verdict, "band_hz": ds.band_hz, "scores": ds.scores},
-            "verdict_right": ds.verdict == kind,
-            "band_overlap_hz": max(0.0, hi - lo),
-            "family_score_gap_db": ds.scores[kind] - dm.scores[kind],
-            "family_within_6db": abs(ds.scores[kind] - dm.scores[kind]) <= 6.0,
-        }
-        print(
-            f"record {n}: verdict {ds.verdict} (measured {dm.verdict}), {kind} score "
-            f"{ds.scores[kind]:.1f} vs {dm.scores[kind]:.1f} dB",
-            file=sys.stderr,
-        )
+    # predictions beside the measured fault records: the healthy fitted rig (the one
+    # shipped) at each record's speed with its known fault, compared at equal length
+    # (benchmarks/predict_cwru_faults.py, whose notes say why)
+    from predict_cwru_faults import predict, summary
+
+    preds = predict(fitted[0], data.parent, a.predict.split(","), a.predict_s, dt=a.dt)
 
     edm = 0.007 * INCH
     out = {
@@ -408,6 +376,7 @@ def main() -> None:
         },
         "misfit_fresh_seeds": misfit,
         "predictions": preds,
+        "predictions_summary": summary(preds),
         "fit": None if res is None else res.report(),
     }
     pathlib.Path(a.json).write_text(json.dumps(out, indent=1, allow_nan=False) + "\n")

@@ -87,6 +87,7 @@ _LONG_FIRST = (
     "06_run_up.ipynb",  # 35 s
     "05_sim_to_real.ipynb",  # 28 s
     "test_unsw_linear.py",  # 22 s
+    "test_predict_cwru_faults.py",  # 21 s (alone, -n 0)
 )
 
 

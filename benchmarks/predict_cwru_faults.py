@@ -1,0 +1,188 @@
+"""Predictions of a CWRU rig for the fault records of known kind and size (issue 14).
+
+    python benchmarks/predict_cwru_faults.py --data ../shared/data [--rig cwru-fitted | FILE]
+        [--records 105,130,209,234] [--duration 1.0] [--seeds 5,6,7] [--dt 6e-6]
+        [--json docs/predict_cwru_faults.json]
+
+For each record, the rig (by default the shipped fitted rig, ``jaxgear.rig("cwru",
+fitted=True)``, as a user gets it) is given the record's speed and its known fault: the
+kind and the EDM size of the file name (0.007 in = 0.178 mm, 0.021 in = 0.533 mm), an
+outer-race slot at the centre of the load zone. Nothing else of the fault record is
+used: the excitation level is the rig's own (fitted to the healthy record). The
+simulation (``--duration`` seconds, one per slip seed of ``--seeds``) and the measured
+record are both read by `jaxgear.diagnose` (the DE channel, the SKF 6205).
+
+**The comparison is at equal length.** A fault line's level in the squared envelope
+spectrum, in dB above the local median, grows with the record's length (the line's
+bin holds its energy while the floor's bins share theirs with more bins): record 105's
+inner-race score is 38.9 dB on the whole 10 s record and 25.1 dB (median) on its 1 s
+pieces. So the measured family score is the median over the record's disjoint pieces
+of ``--duration`` seconds, and the simulated one the median over the seeds. The
+measured verdict and kurtogram band are the whole record's (the most reliable reading).
+
+Per record: the verdict of each seed (``verdict_right``: the majority is the known
+kind), the kurtogram bands (``band_overlap_hz``: the overlap of the first seed's band
+with the measured one; a band that spans the whole range overlaps any, which
+``sim_band_is_whole_range`` says), the family-score gap (simulated less measured, at
+equal length; ``family_within_6db``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+INCH = 25.4e-3
+#: record -> (file, fault kind, EDM size [in])
+FILES = {
+    "105": ("12k_Drive_End_IR007_0_105.mat", "inner", 0.007),
+    "130": ("12k_Drive_End_OR007@6_0_130.mat", "outer", 0.007),
+    "209": ("12k_Drive_End_IR021_0_209.mat", "inner", 0.021),
+    "234": ("12k_Drive_End_OR021@6_0_234.mat", "outer", 0.021),
+}
+
+
+def faulted(rig, kind: str, width_m: float, shaft_hz: float):
+    """``rig`` at ``shaft_hz`` with a drive-end fault of ``kind`` and slot ``width_m``
+    (an outer-race slot at the centre of the load zone, as CWRU's @6 faults are)."""
+    import jaxgear as jg
+
+    r = jg.set_path(rig, "operating.shaft_hz", float(shaft_hz))
+    angle = jg.load_zone_angle(r, "de") if kind == "outer" else None
+    return jg.with_fault(r, "de", jg.fault(kind, width_m, angle=angle))
+
+
+def predict(rig, data: pathlib.Path, records=tuple(FILES), duration: float = 1.0,
+            seeds=(5, 6, 7), dt: float = 6e-6, width_m: dict | None = None) -> dict:  # fmt: skip
+    """The predictions of ``rig`` for ``records`` (module notes). ``width_m``: record ->
+    slot width [m] instead of the EDM size (e.g. a fitted one)."""
+    import jaxgear as jg
+
+    geometry = jg.bearing("skf6205")
+    out = {}
+    for n in records:
+        file, kind, size = FILES[n]
+        rec = jg.load_recording(pathlib.Path(data) / "cwru" / file, channel="DE")
+        shaft = float(rec.shaft_hz)
+        w = (width_m or {}).get(n, size * INCH)
+        r = faulted(rig, kind, w, shaft)
+        whole = jg.diagnose(rec.accel, rec.fs, geometry, shaft)
+        m = int(round(duration * rec.fs))
+        if rec.accel.size < m:
+            raise SystemExit(f"record {n} is shorter than --duration {duration:g} s")
+        pieces = [
+            jg.diagnose(rec.accel[i * m : (i + 1) * m], rec.fs, geometry, shaft)
+            for i in range(rec.accel.size // m)
+        ]
+        sims = []
+        for s in seeds:
+            sig = jg.simulate(r, duration=duration, fs=rec.fs, dt=dt, seed=int(s))
+            sims.append(jg.diagnose(np.asarray(sig.accel), rec.fs, geometry, shaft))
+        meas_score = float(np.median([d.scores[kind] for d in pieces]))
+        sim_score = float(np.median([d.scores[kind] for d in sims]))
+        band = sims[0].band_hz
+        lo, hi = max(whole.band_hz[0], band[0]), min(whole.band_hz[1], band[1])
+        verdicts = [d.verdict for d in sims]
+        out[n] = {
+            "record": file,
+            "fault": kind,
+            "width_m": w,
+            "shaft_hz": shaft,
+            "measured": {
+                "verdict": whole.verdict,
+                "band_hz": list(whole.band_hz),
+                "scores_whole_record": whole.scores,
+                "record_s": round(rec.accel.size / rec.fs, 3),
+                "pieces": len(pieces),
+                "piece_verdicts_right": sum(d.verdict == kind for d in pieces),
+                "family_score_median_db": round(meas_score, 2),
+            },
+            "simulated": {
+                "seeds": [int(s) for s in seeds],
+                "verdicts": verdicts,
+                "band_hz": [list(d.band_hz) for d in sims],
+                "scores": [d.scores for d in sims],
+                "family_score_median_db": round(sim_score, 2),
+            },
+            "verdict_right": verdicts.count(kind) > len(verdicts) / 2,
+            "band_overlap_hz": max(0.0, hi - lo),
+            "sim_band_is_whole_range": band[0] <= 1.0 and band[1] >= rec.fs / 2 - 1.0,
+            "family_score_gap_db": round(sim_score - meas_score, 2),
+            "family_within_6db": abs(sim_score - meas_score) <= 6.0,
+        }
+        print(
+            f"record {n} ({kind} {size} in): simulated {', '.join(verdicts)}, band "
+            f"{band[0]:.0f}-{band[1]:.0f} Hz (measured {whole.verdict}, "
+            f"{whole.band_hz[0]:.0f}-{whole.band_hz[1]:.0f} Hz); {kind} score "
+            f"{sim_score:.1f} vs {meas_score:.1f} dB at {duration:g} s",
+            file=sys.stderr,
+            flush=True,
+        )
+    return out
+
+
+def summary(preds: dict) -> dict:
+    """How many records meet each of issue 14's prediction targets."""
+    return {
+        "records": len(preds),
+        "verdict_right": sum(p["verdict_right"] for p in preds.values()),
+        "band_overlaps": sum(p["band_overlap_hz"] > 0 for p in preds.values()),
+        "family_within_6db": sum(p["family_within_6db"] for p in preds.values()),
+    }
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
+    ap.add_argument("--rig", default="cwru-fitted", help="cwru-fitted, cwru, or a rig file")
+    ap.add_argument("--records", default=",".join(FILES))
+    ap.add_argument("--duration", type=float, default=1.0, help="s simulated, and per piece")
+    ap.add_argument("--seeds", default="5,6,7", help="slip seeds of the simulations")
+    ap.add_argument("--dt", type=float, default=6e-6, help="integration step [s]")
+    ap.add_argument("--json", default=None, help="write the report here too")
+    a = ap.parse_args(argv)
+    records = [r.strip() for r in a.records.split(",")]
+    unknown = [r for r in records if r not in FILES]
+    if unknown:
+        ap.error(f"unknown record(s) {', '.join(unknown)}; known: {', '.join(FILES)}")
+    if not a.duration > 0:
+        ap.error("--duration must be > 0")
+    seeds = [int(s) for s in a.seeds.split(",")]
+
+    import jaxgear as jg
+
+    jg.use_recommended_xla_flags()
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    if a.rig in ("cwru", "cwru-fitted"):
+        rig = jg.rig("cwru", fitted=a.rig == "cwru-fitted")
+    else:
+        rig = jg.load_config(pathlib.Path(a.rig).read_text())
+    t0 = time.perf_counter()
+    preds = predict(rig, pathlib.Path(a.data), records, a.duration, seeds, a.dt)
+    out = {
+        "command": "python benchmarks/predict_cwru_faults.py "
+        + " ".join(sys.argv[1:] if argv is None else argv),
+        "rig": a.rig,
+        "duration_s": a.duration,
+        "dt": a.dt,
+        "summary": summary(preds),
+        "predictions": preds,
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
+    text = json.dumps(out, indent=1, allow_nan=False)
+    print(text)
+    if a.json:
+        pathlib.Path(a.json).write_text(text + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main()
