@@ -2,7 +2,7 @@
 
     python benchmarks/predict_cwru_faults.py --data ../shared/data [--rig cwru-fitted | FILE]
         [--records 105,130,209,234] [--duration 1.0] [--seeds 5,6,7] [--dt 6e-6]
-        [--json docs/predict_cwru_faults.json]
+        [--width-mm W] [--json docs/predict_cwru_faults.json]
 
 For each record, the rig (by default the shipped fitted rig, ``jaxgear.rig("cwru",
 fitted=True)``, as a user gets it) is given the record's speed and its known fault: the
@@ -19,6 +19,10 @@ inner-race score is 38.9 dB on the whole 10 s record and 25.1 dB (median) on its
 pieces. So the measured family score is the median over the record's disjoint pieces
 of ``--duration`` seconds, and the simulated one the median over the seeds. The
 measured verdict and kurtogram band are the whole record's (the most reliable reading).
+
+``--width-mm`` gives every record that slot width instead (what a size fitted from the
+envelope would have to resolve: module notes of the README's "Predictions at the known
+size").
 
 Per record: the verdict of each seed (``verdict_right``: the majority is the known
 kind), the kurtogram bands (``band_overlap_hz``: the overlap of the first seed's band
@@ -145,6 +149,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--duration", type=float, default=1.0, help="s simulated, and per piece")
     ap.add_argument("--seeds", default="5,6,7", help="slip seeds of the simulations")
     ap.add_argument("--dt", type=float, default=6e-6, help="integration step [s]")
+    ap.add_argument("--width-mm", type=float, default=None,
+                    help="slot width [mm] for every record instead of its EDM size")  # fmt: skip
     ap.add_argument("--json", default=None, help="write the report here too")
     a = ap.parse_args(argv)
     records = [r.strip() for r in a.records.split(",")]
@@ -153,6 +159,8 @@ def main(argv=None) -> dict:
         ap.error(f"unknown record(s) {', '.join(unknown)}; known: {', '.join(FILES)}")
     if not a.duration > 0:
         ap.error("--duration must be > 0")
+    if a.width_mm is not None and not a.width_mm > 0:
+        ap.error("--width-mm must be > 0")
     seeds = [int(s) for s in a.seeds.split(",")]
 
     import jaxgear as jg
@@ -166,7 +174,8 @@ def main(argv=None) -> dict:
     else:
         rig = jg.load_config(pathlib.Path(a.rig).read_text())
     t0 = time.perf_counter()
-    preds = predict(rig, pathlib.Path(a.data), records, a.duration, seeds, a.dt)
+    widths = None if a.width_mm is None else dict.fromkeys(records, a.width_mm * 1e-3)
+    preds = predict(rig, pathlib.Path(a.data), records, a.duration, seeds, a.dt, widths)
     out = {
         "command": "python benchmarks/predict_cwru_faults.py "
         + " ".join(sys.argv[1:] if argv is None else argv),
