@@ -9,10 +9,11 @@ sensor), sharing the structure of both bearing blocks: the healthy 48 kHz record
 and 130 (outer race @6) of the
 known 0.007 in EDM faults (band 0.5-5.4 kHz, Welch 256 = 47 Hz bins), whose rigs
 carry that fault; the slot width (one, shared by both fault records) is fitted too,
-from the EDM size 0.007 in = 0.178 mm. Measured, it runs to its upper bound (half the
-ball diameter): the model's impacts are weaker than the measured ones. With
-``--fixed-width`` the width stays at the EDM size (docs/fit_cwru_rig_fixed_width.json):
-then the predicted fault lines vanish under the fitted excitation. Each record has its
+from the EDM size 0.007 in = 0.178 mm. Measured: an earlier fit (DE only) ran it to its
+upper bound (half the ball diameter), the shipped one (docs/fit_cwru_rig.json) to
+0.019 mm, a tenth of the slot: the log-PSD of the fault records hardly informs it (the envelope
+lines do, up to where the ball unloads: README, "Predictions at the known size"). With
+``--fixed-width`` the width stays at the EDM size (docs/fit_cwru_rig_fixed_width.json). Each record has its
 own excitation level
 (``operating.force_psd@k``, calibrated first) and its own speed (in the file).
 ``--records 97`` fits the healthy record alone. Sensor modes (``--modes``, per
