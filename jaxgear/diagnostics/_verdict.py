@@ -60,6 +60,18 @@ first three lines to beat the same sidebands at 0.6-1.6x shaft spacing removes t
 shaft sidebands are not distinguishable from its other lines, so the fallback fixes no
 record that it can defend.
 
+Measured and left out (2026-12-21): the significance as a second way to a verdict. A
+band whose leader scores below `VERDICT_DB` but at least `COMB_MIN_DB`, leads by
+`MIN_MARGIN_DB` and beats every off-kinematic null comb (`null_combs`' ``excess_db`` >
+0) was given that family. On the shared records it adds ball 185 (whole records 12 ->
+13 of 17) and, in quarters, two ball quarters (185, 226) against one wrong reading
+(fan-end outer 302 read ball): 40 -> 42 of 68. But on 60 synthetic records with no fault
+(1 s of white or resonance-coloured noise with shaft harmonics, SKF 6205 at 29.95 Hz)
+it called 4 faulty (0 with the default rule); with an excess of > 1 dB required, 1 of 60
+and 185 still right, > 2 dB 1 of 60 and 185 none. A false-alarm rate of 2-7 % on
+healthy machines, for one record, is not a trade the issue allows ("healthy never
+called faulty").
+
 Shaft speed: the given one refined within +-0.5 % (`estimate_shaft_speed`); with none
 given, estimated tacho-less over ``speed_range`` (`estimate_speed_range`), reported with
 its confidence in ``Diagnosis.speed``.
