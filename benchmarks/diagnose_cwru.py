@@ -77,18 +77,42 @@ def run(paths, routes=None, pieces: int = 1, confirm: bool = False) -> list[dict
         if lab is None:
             continue
         fe = lab["end"] == "FE"
-        rec = load(p, channel="FE" if fe else None)
         bearing = "mfpt" if lab["dataset"] == "mfpt" else ("skf6203" if fe else "skf6205")
+        try:
+            rec = load(p, channel="FE" if fe else None)
+        except jg.ParameterError as e:  # a file that cannot be read: its row says why
+            rows.append(_error_row(p, lab, bearing, fe, str(e)))
+            print(f"{p.name}: error: {e}", file=sys.stderr)
+            continue
         n = rec.signal.size // pieces
         for i in range(pieces):
             t = time.perf_counter()
             x = rec.signal[i * n : (i + 1) * n]
-            d = jg.diagnose(x, rec.fs, jg.bearing(bearing), rec.shaft_hz,
-                            speed_range=speed_range, **opts)  # fmt: skip
+            try:
+                d = jg.diagnose(x, rec.fs, jg.bearing(bearing), rec.shaft_hz,
+                                speed_range=speed_range, **opts)  # fmt: skip
+            except jg.ParameterError as e:  # e.g. a piece too short: the others go on
+                rows.append(_error_row(p, lab, bearing, fe, str(e), i, pieces))
+                print(f"{p.name} [{i + 1}/{pieces}]: error: {e}", file=sys.stderr)
+                continue
             rows.append(_row(p, lab, bearing, fe, rec, d, t, i, pieces))
             print(f"{p.name} [{i + 1}/{pieces}]: {d.verdict} ({d.margin_db:.1f} dB)",
                   file=sys.stderr)  # fmt: skip
     return rows
+
+
+def _error_row(p, lab, bearing, fe, message, i=0, pieces=1) -> dict:
+    """The row of a record (or piece) the chain could not diagnose: verdict ``error``,
+    counted as not right, with the reason."""
+    return {
+        "file": p.name if pieces == 1 else f"{p.name} [{i + 1}/{pieces}]",
+        **lab,
+        "bearing": bearing,
+        "channel": "FE" if fe else "DE",
+        "verdict": "error",
+        "correct": False,
+        "error": message,
+    }
 
 
 def _row(p, lab, bearing, fe, rec, d, t, i, pieces) -> dict:
@@ -136,10 +160,13 @@ def families(rows) -> dict:
     wrong family (a fault verdict other than the label) and ``none`` read on a fault."""
     out = {}
     for r in rows:
-        c = out.setdefault(r["fault"], {"n": 0, "correct": 0, "wrong_family": 0, "none": 0})
+        c = out.setdefault(
+            r["fault"], {"n": 0, "correct": 0, "wrong_family": 0, "none": 0, "error": 0}
+        )
         c["n"] += 1
         c["correct"] += int(r["correct"])
-        c["wrong_family"] += int(not r["correct"] and r["verdict"] != "none")
+        c["wrong_family"] += int(not r["correct"] and r["verdict"] not in ("none", "error"))
+        c["error"] += int(r["verdict"] == "error")
         c["none"] += int(r["fault"] != "none" and r["verdict"] == "none")
     return dict(sorted(out.items()))
 
@@ -150,6 +177,10 @@ def markdown(rows) -> str:
         "| --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
+        if r["verdict"] == "error":
+            lines.append(f"| {r['file'].removesuffix('.mat')} | {_category(r)} | error ✗ | "
+                         f"{r['error']} | - | - |")  # fmt: skip
+            continue
         lead = max(r["scores"], key=r["scores"].get)
         verdict = r["verdict"] if r["verdict"] != "none" else f"none (lead {lead})"
         mark = "" if r["correct"] else " ✗"
@@ -164,9 +195,15 @@ def markdown(rows) -> str:
     for k, v in categories(rows).items():
         seen = ", ".join(f"{n} {c}" for c, n in sorted(v["verdicts"].items()))
         lines.append(f"| {k} | {v['correct']}/{v['n']} | {seen} |")
-    lines += ["", "| family | right | wrong family | none |", "| --- | --- | --- | --- |"]
-    for k, v in families(rows).items():
-        lines.append(f"| {k} | {v['correct']}/{v['n']} | {v['wrong_family']} | {v['none']} |")
+    fams = families(rows)
+    errors = any(v["error"] for v in fams.values())
+    head = "| family | right | wrong family | none |" + (" error |" if errors else "")
+    lines += ["", head, "| --- " * (5 if errors else 4) + "|"]
+    for k, v in fams.items():
+        lines.append(
+            f"| {k} | {v['correct']}/{v['n']} | {v['wrong_family']} | {v['none']} |"
+            + (f" {v['error']} |" if errors else "")
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -181,10 +218,18 @@ def main(argv=None) -> int:
     ap.add_argument("--confirm", action="store_true",
                     help="raw verdicts must also lead in the random part")  # fmt: skip
     a = ap.parse_args(argv)
+    missing = [d for d in a.records if not pathlib.Path(d).is_dir()]
+    if missing:
+        ap.error(f"no such folder: {', '.join(missing)}")
     paths = sorted({p for d in a.records for p in pathlib.Path(d).rglob("*.mat")})
     routes = a.routes.split(",") if a.routes else None
     if a.pieces < 1:
         ap.error(f"--pieces must be >= 1, got {a.pieces}")
+    if not any(label(p.name) for p in paths):
+        ap.error(f"no CWRU or MFPT record of a known name in {', '.join(a.records)}")
+    for path, what in ((a.json, "--json"), (a.markdown, "--markdown")):
+        if path and not pathlib.Path(path).resolve().parent.is_dir():  # before the run
+            ap.error(f"{what} {path}: its folder does not exist")
     rows = run(paths, routes, a.pieces, a.confirm)
     text = markdown(rows)
     print(text)

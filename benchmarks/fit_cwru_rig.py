@@ -13,8 +13,8 @@ from the EDM size 0.007 in = 0.178 mm. Measured: an earlier fit (DE only) ran it
 upper bound (half the ball diameter), the shipped one (docs/fit_cwru_rig.json) to
 0.019 mm, a tenth of the slot: the log-PSD of the fault records hardly informs it (the envelope
 lines do, up to where the ball unloads: README, "Predictions at the known size"). With
-``--fixed-width`` the width stays at the EDM size (docs/fit_cwru_rig_fixed_width.json). Each record has its
-own excitation level
+``--fixed-width`` the width stays at the EDM size (docs/fit_cwru_rig_fixed_width.json).
+Each record has its own excitation level
 (``operating.force_psd@k``, calibrated first) and its own speed (in the file).
 ``--records 97`` fits the healthy record alone. Sensor modes (``--modes``, per
 channel: 3 on the drive end, none on the fan end by default, to keep the fit's cost

@@ -125,7 +125,7 @@ def _cases(f):
         ([CWRU12, "--fs", "1000"], "contradicts"),
         ([CWRU12, "--shaft-hz", "0"], "--shaft-hz must be > 0"),
         ([CWRU12, "--shaft-hz", "1e5"], "is too low for shaft speed 100000 Hz"),
-        ([CWRU12, "--channel", "XX"], "no CWRU channel 'XX'"),
+        ([CWRU12, "--channel", "XX"], "unknown CWRU channel 'XX'"),
         ([CWRU12, "--geometry", "9,7.94"], "--geometry expects"),
     ]
     out += [(["diagnose", a[0], *DIAG, *a[1:]], m) for a, m in diag]
@@ -263,7 +263,8 @@ def test_fs_against_what_the_file_states(tmp_path, capsys):
     assert main(["diagnose", NORMAL, "--fs", "12000", "--json", str(tmp_path / "d.json")]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [
-        "jaxgear: warning: --fs 12000, but CWRU record 97 (data README) is sampled at 48000 Hz"
+        "jaxgear: warning: --fs 12000, but CWRU record 97 (normal baseline) is sampled at "
+        "48000 Hz"
     ]
     assert main(["diagnose", CWRU12, "--fs", "12000", "--json", str(tmp_path / "e.json")]) == 0
     assert _strict_json((tmp_path / "e.json").read_text())["verdict"] == "inner"

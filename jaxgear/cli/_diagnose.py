@@ -11,7 +11,11 @@ from ._options import say
 def add_parser(sub) -> None:
     g = sub.add_parser("diagnose", help="diagnose a bearing from a recording (SK band, SES)")
     g.add_argument("file", help=".mat (CWRU, MFPT), .npz (jaxgear), .npy/.csv/.wav (with --fs)")
-    g.add_argument("--channel", help="CWRU channel DE (default), FE or BA; .npz array name")
+    g.add_argument(
+        "--channel",
+        help="CWRU channel DE, FE or BA (default DE; FE for *_Fan_End_* files, the faulted "
+        "bearing's); .npz array name",
+    )
     g.add_argument("--fs", type=float, help="sample rate [Hz] (required for .npy/.csv)")
     g.add_argument(
         "--bearing",
@@ -70,9 +74,9 @@ def run(a) -> None:
     check_number(a.fs, "--fs")
     check_number(a.shaft_hz, "--shaft-hz")
     if a.json:
-        check_output(a.json, "--json")
+        check_output(a.json, "--json", inputs=[a.file])
     if a.plot:
-        check_output(a.plot, "--plot", figure=True)
+        check_output(a.plot, "--plot", figure=True, inputs=[a.file])
     if a.tacho is not None and a.speed_profile is not None:
         raise jg.ParameterError("give --tacho or --speed-profile, not both")
     orders = a.tacho is not None or a.speed_profile is not None
@@ -86,8 +90,6 @@ def run(a) -> None:
             f"jaxgear: warning: --fs {a.fs:g}, but {rec.meta['fs_source']} is sampled at "
             f"{rec.meta['expected_fs']:g} Hz"
         )
-    if rec.meta.get("fs_assumed"):
-        say(f"jaxgear: note: {a.file} states no sample rate; assuming {rec.fs:g} Hz (--fs)")
     if a.geometry:
         try:
             n, db, dp, alpha = (float(v) for v in a.geometry.split(","))
@@ -95,6 +97,11 @@ def run(a) -> None:
             raise jg.ParameterError(
                 f"--geometry expects N,D_BALL_MM,D_PITCH_MM,ALPHA_DEG, got {a.geometry!r}"
             ) from None
+        if not (n == int(n) and n > 0):
+            raise jg.ParameterError(f"--geometry: the number of balls must be a positive "
+                                    f"integer, got {n:g}")  # fmt: skip
+        if a.bearing is not None:
+            raise jg.ParameterError("give --bearing or --geometry, not both")
         geometry = jg.custom_bearing(int(n), db, dp, alpha)
     else:
         name = a.bearing or {"cwru": "skf6205", "mfpt": "mfpt"}.get(rec.meta.get("format"))

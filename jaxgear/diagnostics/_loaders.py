@@ -21,8 +21,12 @@ import numpy as np
 
 from .._errors import ParameterError
 
-CWRU_RATES = {"97": 48000.0}  # the normal baseline is a 48 kHz record (data README)
+#: CWRU records of known rate whose file names need not say it: the normal baseline
+#: (records 97-100, 0-3 hp; ``normal_<load>_<record>.mat`` in the archive's names) is
+#: sampled at 48 kHz (data README, caveat 1; Smith & Randall 2015)
+CWRU_RATES = dict.fromkeys(("97", "98", "99", "100"), 48000.0)
 CWRU_DEFAULT_FS = 12000.0  # most CWRU records (the drive-end and fan-end 12 kHz sets)
+CWRU_CHANNELS = ("DE", "FE", "BA")  # drive end, fan end, base accelerometers
 RATE_TOL = 0.005  # relative: a given rate this far from the file's contradicts it
 
 
@@ -82,6 +86,8 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
     except Exception as e:  # scipy raises several types for non-MAT input
         raise ParameterError(f"{path.name}: not a readable MATLAB .mat file ({e})") from None
     if "bearing" in m:  # MFPT: struct bearing with gs, sr, rate, load
+        if channel is not None:
+            raise ParameterError(f"{path.name}: an MFPT file has one channel: drop --channel")
         b = m["bearing"][0, 0]
         names = b.dtype.names or ()
         for need in ("gs", "sr"):
@@ -103,42 +109,70 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
             },
         )
     keys = [k for k in m if not k.startswith("__")]
-    channel = (channel or "DE").upper()
+    notes = []
+    if channel is None:  # the faulted bearing's accelerometer: FE for a fan-end record
+        channel = "FE" if "_Fan_End_" in path.name else "DE"
+        if channel == "FE":
+            notes.append("a fan-end record: read its FE channel (--channel DE for the other)")
+    channel = channel.upper()
+    chans = sorted({k.split("_")[1] for k in keys if re.fullmatch(r"X\d+_[A-Z]+_time", k)})
+    if channel not in CWRU_CHANNELS:
+        raise ParameterError(
+            f"{path.name}: unknown CWRU channel {channel!r}: expected one of "
+            f"{', '.join(CWRU_CHANNELS)} (this file has {', '.join(chans) or 'none'})"
+        )
     hit = [k for k in keys if re.fullmatch(rf"X(\d+)_{channel}_time", k)]
     if not hit:
-        chans = sorted({k.split("_")[1] for k in keys if k.endswith("_time")})
         raise ParameterError(
             f"{path.name}: no CWRU channel {channel!r} (expected a variable X<record>_"
             f"{channel}_time; this file has channels {', '.join(chans) or 'none'})"
         )
-    record = re.fullmatch(r"X(\d+)_.*", hit[0]).group(1).lstrip("0")
-    rpm_key = next((k for k in keys if k.endswith("RPM")), None)
-    rpm = float(np.ravel(m[rpm_key])[0]) if rpm_key else None
-    notes = []
     named = re.search(r"_(\d+)\.mat$", path.name)  # the archive's names end in _<record>
-    if named and named.group(1).lstrip("0") != record:
+    number = named.group(1).lstrip("0") if named else None
+
+    def record_of(key):
+        return re.fullmatch(r"X(\d+)_.*", key).group(1).lstrip("0")
+
+    # several records' variables in one file: the one the file name names, if any
+    var = next((k for k in hit if record_of(k) == number), hit[0])
+    record = record_of(var)
+    if len(hit) > 1:
+        notes.append(f"the file holds {', '.join(hit)}: read {var}")
+    rpm_key = next((k for k in keys if k == f"X{var[1:].split('_')[0]}RPM"), None)
+    rpm_key = rpm_key or next((k for k in keys if k.endswith("RPM")), None)
+    rpm = float(np.ravel(m[rpm_key])[0]) if rpm_key else None
+    if number is not None and number != record:
         notes.append(
-            f"read variable {hit[0]}: its record number {record} is not the file name's "
-            f"{named.group(1)} (as in the CWRU archive); the signal is {hit[0]}"
+            f"read variable {var}: its record number {record} is not the file name's "
+            f"{named.group(1)} (as in the CWRU archive); the signal is {var}"
         )
-        record = named.group(1).lstrip("0")
     if rpm is None:
         notes.append("the file has no RPM variable: no shaft speed stated")
-    # the CWRU archive's 12k_/48k_ names state the rate; record 97 is known to be 48 kHz
+    elif not rpm > 0:
+        notes.append(f"its RPM variable {rpm_key} is {rpm:g}: no shaft speed stated")
+    # the CWRU archive's 12k_/48k_ names state the rate; the normal baseline is 48 kHz
     tag = re.match(r"(12|48)k_", path.name)
-    meta = {"format": "cwru", "file": path.name, "record": record, "channel": channel}
-    meta["variable"] = hit[0]
-    if notes:
-        meta["notes"] = notes
+    meta = {"format": "cwru", "file": path.name, "channel": channel, "variable": var}
+    meta["record"] = number if number is not None else record
+    known = next((r for r in (number, record) if r in CWRU_RATES), None)
     if tag:
         meta.update(stated_fs=float(tag.group(1)) * 1000.0, fs_source="name")
-    elif record in CWRU_RATES:
-        meta.update(expected_fs=CWRU_RATES[record], fs_source=f"CWRU record {record} (data README)")
+    elif known is not None:
+        source = f"CWRU record {known} (normal baseline)"
+        meta.update(expected_fs=CWRU_RATES[known], fs_source=source)
+    elif path.name.startswith("normal_"):
+        meta.update(expected_fs=48000.0, fs_source="a normal-baseline name (48 kHz)")
     rate = fs or meta.get("stated_fs") or meta.get("expected_fs")
     if rate is None:
         rate, meta["fs_assumed"] = CWRU_DEFAULT_FS, True
-    shaft = rpm / 60.0 if rpm else None
-    return Recording(_finite(m[hit[0]], path.name), rate, shaft, meta, unit="g")
+        notes.append(
+            f"the name states no sample rate: {CWRU_DEFAULT_FS:g} Hz assumed (CWRU's 48 kHz "
+            "sets are not told by their record number here: give --fs 48000 for those)"
+        )
+    if notes:
+        meta["notes"] = notes
+    shaft = rpm / 60.0 if rpm and rpm > 0 else None
+    return Recording(_finite(m[var], path.name), rate, shaft, meta, unit="g")
 
 
 def load(
@@ -177,6 +211,23 @@ def load(
     return rec
 
 
+def _first_signal_column(x: np.ndarray, fs: float, name: str) -> tuple[np.ndarray, str]:
+    """The first column of a table (samples along axis 0), or the second where the first
+    is a time axis (increasing in equal steps), whose step must agree with ``fs``."""
+    col = x[:, 0]
+    step = np.diff(col)
+    if x.shape[1] < 2 or col.size < 3 or not np.all(step > 0):
+        return col, ""
+    if np.ptp(step) > 1e-6 * abs(float(np.mean(step))):
+        return col, ""
+    rate = 1.0 / float(np.mean(step))
+    if abs(rate / fs - 1.0) > RATE_TOL:
+        raise ParameterError(
+            f"{name}: its first column is a time axis at {rate:g} Hz, but --fs is {fs:g} Hz"
+        )
+    return x[:, 1], f"the first column is a time axis ({rate:g} Hz): read the second"
+
+
 def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
     ext = p.suffix.lower()
     if ext == ".mat":
@@ -209,9 +260,12 @@ def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
         except Exception as e:
             raise ParameterError(f"{p.name}: cannot read as {ext} ({e})") from None
         x = np.asarray(x, dtype=float)
-        if x.ndim == 2:
-            x = x[:, 0] if x.shape[0] >= x.shape[1] else x[0]  # the first channel
         meta = {"format": ext[1:], "file": p.name, "unit_assumed": True}
+        if x.ndim == 2:
+            x = x if x.shape[0] >= x.shape[1] else x.T  # samples along the first axis
+            x, note = _first_signal_column(x, fs, p.name)
+            if note:
+                meta["notes"] = [note]
         return Recording(_finite(x, p.name), fs, None, meta)
     if ext == ".wav":
         import scipy.io.wavfile
@@ -254,13 +308,21 @@ def check_number(
     return int(value) if integer else float(value)
 
 
-def check_output(path, what: str, *, suffixes: tuple[str, ...] = (), figure: bool = False) -> str:
-    """Check, before any work, that ``path`` can be written: not a directory, its parent
-    directory exists and takes a new file, and its extension is one of ``suffixes`` (or,
-    with ``figure``, a format matplotlib writes). Returns the path as a string."""
+def check_output(
+    path, what: str, *, suffixes: tuple[str, ...] = (), figure: bool = False, inputs=()
+) -> str:
+    """Check, before any work, that ``path`` can be written: not a directory, not one of
+    the command's ``inputs``, its parent directory exists and takes a new file, and its
+    extension is one of ``suffixes`` (or, with ``figure``, a format matplotlib writes).
+    Returns the path as a string."""
     p = os.fspath(path)
     if not p:
         raise ParameterError(f"{what}: empty path")
+    for q in inputs:
+        if os.path.abspath(p) == os.path.abspath(os.fspath(q)) or (
+            os.path.exists(p) and os.path.exists(q) and os.path.samefile(p, q)
+        ):
+            raise ParameterError(f"{what} {p} is the input file: it would be overwritten")
     if suffixes and not p.lower().endswith(suffixes):
         raise ParameterError(f"{what} must end in {' or '.join(suffixes)}, got {p!r}")
     if figure:

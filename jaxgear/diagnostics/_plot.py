@@ -17,10 +17,16 @@ LINE_STYLES = {
 
 
 def figure_formats() -> set[str]:
-    """File extensions matplotlib can write (png, pdf, svg, ...), lower case."""
+    """File extensions matplotlib can write (png, pdf, svg, ...), lower case; pgf only
+    where a LaTeX engine (xelatex) is installed, which matplotlib's pgf backend needs."""
+    import shutil
+
     from matplotlib.backend_bases import FigureCanvasBase
 
-    return {k.lower() for k in FigureCanvasBase.get_supported_filetypes()}
+    formats = {k.lower() for k in FigureCanvasBase.get_supported_filetypes()}
+    if shutil.which("xelatex") is None:
+        formats.discard("pgf")
+    return formats
 
 
 def _save(fig, path: str, fmt: str | None) -> None:

@@ -129,8 +129,8 @@ def check_record(x, fs: float, geometry: BearingGeometry, shaft_hz: float) -> No
     if need > fs / 2:
         raise ParameterError(
             f"fs = {fs:g} Hz is too low for shaft speed {shaft_hz:g} Hz: the envelope band "
-            f"must be at least {need:g} Hz wide (max(600 Hz, 3x {top.upper()} = "
-            f"{float(ff[top]):.4g} Hz)), more than fs/2 = {fs / 2:g} Hz; check the sample "
+            f"must be at least {need:g} Hz wide (max(600 Hz, 3 x {top.upper()}), {top.upper()} "
+            f"= {float(ff[top]):.4g} Hz), more than fs/2 = {fs / 2:g} Hz; check the sample "
             "rate and the shaft speed"
         )
     n_min = max(MIN_SAMPLES, math.ceil(MIN_DURATION * fs))

@@ -1,0 +1,117 @@
+"""Inputs a user meets outside the shared set (an audit of the command line on copies of
+the shared records): other CWRU names, files of several records, tables with a time
+column, outputs that would overwrite the input, sizes that exhaust memory."""
+
+import importlib.util
+import json
+import pathlib
+
+import numpy as np
+import pytest
+import scipy.io
+
+import jaxgear as jg
+from jaxgear.cli import main
+from jaxgear.diagnostics import load
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def _vars(path):
+    return {k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")}
+
+
+def test_the_normal_baseline_is_read_at_48_khz_under_any_of_its_names(data_dir, tmp_path):
+    """CWRU's normal baseline (records 97-100) is sampled at 48 kHz; a name of the archive
+    (normal_<load>_<record>.mat) or the bare record number must not fall back to 12 kHz
+    (read at 12 kHz, record 97 reads as a clear ball fault)."""
+    m = {k.replace("X097", "X100"): v for k, v in _vars(data_dir / "cwru/normal_0_97.mat").items()}
+    for name in ("normal_3_100.mat", "100.mat"):
+        scipy.io.savemat(tmp_path / name, m)
+        rec = load(tmp_path / name)
+        assert rec.fs == 48000.0 and rec.meta["record"] == "100", rec.meta
+        assert not rec.meta.get("fs_assumed")
+    other = {k.replace("X100", "X226"): v for k, v in m.items()}
+    scipy.io.savemat(tmp_path / "226.mat", other)  # a number of no known rate: said so
+    rec = load(tmp_path / "226.mat")
+    assert rec.fs == 12000.0 and any("12000 Hz assumed" in n for n in rec.meta["notes"])
+
+
+def test_a_file_of_several_records_reads_the_one_its_name_names(data_dir, tmp_path):
+    both = {**_vars(data_dir / "cwru/12k_Drive_End_B007_0_118.mat"),
+            **_vars(data_dir / "cwru/12k_Drive_End_IR007_0_105.mat")}  # fmt: skip
+    path = tmp_path / "12k_Drive_End_IR007_0_105.mat"
+    scipy.io.savemat(path, both)
+    rec = load(path)
+    assert rec.meta["variable"] == "X105_DE_time"
+    np.testing.assert_array_equal(rec.signal, both["X105_DE_time"].ravel())
+    assert rec.shaft_hz == pytest.approx(float(both["X105RPM"].ravel()[0]) / 60)
+    assert any("read X105_DE_time" in n for n in rec.meta["notes"])
+
+
+def test_channels_are_checked_and_a_fan_end_record_reads_its_own(data_dir):
+    fe = load(data_dir / "cwru/12k_Fan_End_IR007_0_278.mat")
+    assert fe.meta["channel"] == "FE" and fe.meta["variable"] == "X278_FE_time"
+    de = load(data_dir / "cwru/12k_Fan_End_IR007_0_278.mat", channel="de")
+    assert de.meta["channel"] == "DE"
+    with pytest.raises(jg.ParameterError, match="unknown CWRU channel"):
+        load(data_dir / "cwru/12k_Drive_End_IR007_0_105.mat", channel=".*")
+    with pytest.raises(jg.ParameterError, match="one channel"):
+        load(data_dir / "mfpt/InnerRaceFault_vload_3.mat", channel="DE")
+
+
+def test_a_table_with_a_time_column_reads_the_signal(tmp_path):
+    x = np.random.default_rng(0).standard_normal(4000)
+    path = tmp_path / "two.csv"
+    np.savetxt(path, np.c_[np.arange(x.size) / 12000.0, x], delimiter=",")
+    rec = load(path, fs=12000.0)
+    np.testing.assert_allclose(rec.signal, x, rtol=1e-6, atol=1e-12)
+    assert "time axis" in rec.meta["notes"][0]
+    with pytest.raises(jg.ParameterError, match="time axis at 12000 Hz, but --fs is 48000"):
+        load(path, fs=48000.0)
+    np.save(tmp_path / "one.npy", np.c_[x, 2 * x])  # no time column: the first, as before
+    np.testing.assert_array_equal(load(tmp_path / "one.npy", fs=12000.0).signal, x)
+
+
+def test_outputs_never_overwrite_the_input_and_bad_geometry_is_named(data_dir, tmp_path, capsys):
+    src = data_dir / "cwru/12k_Drive_End_IR007_0_105.mat"
+    path = tmp_path / "v.mat"
+    path.write_bytes(src.read_bytes())
+    assert main(["diagnose", str(path), "--json", str(path)]) == 2
+    assert "is the input file" in capsys.readouterr().err
+    assert path.read_bytes() == src.read_bytes()
+    assert main(["diagnose", str(path), "--geometry", "9.5,7.94,39.04,0"]) == 2
+    assert "positive integer, got 9.5" in capsys.readouterr().err
+    assert main(["diagnose", str(path), "--geometry", "9,7.94,39.04,0", "--bearing",
+                 "skf6205"]) == 2  # fmt: skip
+    assert "not both" in capsys.readouterr().err
+
+
+def test_simulate_refuses_a_step_count_that_exhausts_memory(tmp_path, capsys):
+    out = tmp_path / "x.npz"
+    argv = ["simulate", "--rig", "cwru", "--duration", "0.05", "--fs", "12000"]
+    assert main([*argv, "--dt", "1e-10", "--plot", "none", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "integration steps" in err and "limited to 2e+07" in err
+    assert not out.exists()
+
+
+def test_diagnose_benchmark_reports_unreadable_records_and_bad_folders(data_dir, tmp_path):
+    spec = importlib.util.spec_from_file_location(
+        "diagnose_cwru", REPO / "benchmarks" / "diagnose_cwru.py"
+    )
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    folder = tmp_path / "recs"
+    folder.mkdir()
+    m = _vars(data_dir / "cwru/12k_Drive_End_IR007_0_105.mat")
+    m["X105_DE_time"] = m["X105_DE_time"][:3600]  # 0.3 s: too short to diagnose
+    scipy.io.savemat(folder / "12k_Drive_End_IR014_1_170.mat", m)
+    out = tmp_path / "d.json"
+    assert bench.main(["--records", str(folder), "--json", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["verdict"] == "error" and "too short" in row["error"] and not row["correct"]
+    with pytest.raises(SystemExit):
+        bench.main(["--records", str(tmp_path / "nowhere")])
+    with pytest.raises(SystemExit):
+        bench.main(["--records", str(tmp_path / "recs"), "--json", "/nonexistent/x.json"])
