@@ -19,6 +19,7 @@ parameters, at 12 kHz, and diagnoses them beside the measured 12 kHz records 105
 random factor in [0.7, 1.4] (no measurement noise: the CLI's default model has
 none); then ``jaxgear fit meas.npz --rig cwru --seed 3 --out ... --report ...`` runs
 with all its defaults (in this process) and the report is compared with the truth.
+``--fit-seed 3,4,5`` runs it once per fit seed and summarises (`default_seeds`).
 
 ``methods``: the same kind of synthetic problem, smaller (``--params``, default the
 DE block and the level; ``--duration`` per seed), fitted by each of
@@ -146,7 +147,7 @@ def default(a):
         meas = pathlib.Path(tmp) / "meas.npz"
         np.savez(meas, accel=sig.accel, fs=np.float64(fs))
         rep_path = pathlib.Path(tmp) / "rep.json"
-        argv = ["fit", str(meas), "--rig", "cwru", "--seed", "3", "--quiet"]
+        argv = ["fit", str(meas), "--rig", "cwru", "--seed", str(a.fit_seed), "--quiet"]
         argv += ["--out", str(pathlib.Path(tmp) / "fitted.toml"), "--report", str(rep_path)]
         argv += a.cli_args.split() if a.cli_args else []
         t0 = time.perf_counter()
@@ -187,6 +188,7 @@ def default(a):
         "settings": {
             "measured_s": a.measured_s,
             "truth_seed": a.seed,
+            "fit_seed": a.fit_seed,
             "factors": [round(float(f), 4) for f in factors],
             "force_psd_nominal": a.force_psd,
             "measurement_noise": 0.0,
@@ -209,6 +211,39 @@ def default(a):
             "de_res_k_res_c_ped_ky_identified": bool(need <= ident),
         },
         "params": rows,
+    }
+
+
+def default_seeds(a, seeds):
+    """``default`` once per fit seed (the same record, start and truth): how often one run
+    meets the target. With k identified parameters whose reported std is right, all k
+    fall within 2 std with probability 0.954^k (0.79 for k = 5), so one run can miss by
+    chance; the z-scores (error / reported std) of every identified parameter over the
+    runs tell a miscalibrated std (rms z >> 1) from an unlucky run."""
+    import copy
+
+    runs = {}
+    for s in seeds:
+        b = copy.copy(a)
+        b.fit_seed = s
+        runs[str(s)] = default(b)
+    z = [r["error_in_std"] for run in runs.values() for r in run["params"].values()
+         if r["status"] == "identified"]  # fmt: skip
+    met = [run["targets"]["identified_within_2_std_and_tolerance"] for run in runs.values()]
+    return {
+        "case": "issue 14 target 1 (jaxgear fit, all defaults, synthetic CWRU record) per fit seed",
+        "command": " ".join(sys.argv),
+        "fit_seeds": seeds,
+        "summary": {
+            "runs": len(runs),
+            "all_targets_met": sum(all(run["targets"].values()) for run in runs.values()),
+            "identified_within_2_std_and_tolerance": sum(met),
+            "converged": sum(bool(run["converged"]) for run in runs.values()),
+            "fit_wall_s_median": float(np.median([run["fit_wall_s"] for run in runs.values()])),
+            "identified_z": {"n": len(z), "rms": float(np.sqrt(np.mean(np.square(z)))),
+                             "max": float(np.max(z)), "over_2": int(np.sum(np.asarray(z) > 2))},
+        },  # fmt: skip
+        "runs": runs,
     }
 
 
@@ -399,6 +434,11 @@ def main():
     ap.add_argument("--noise", type=float, default=1e-3)
     ap.add_argument("--force-psd", type=float, default=1e-4)
     ap.add_argument("--seed", type=int, default=None, help="of the start/truth (5; default: 7)")
+    ap.add_argument(
+        "--fit-seed",
+        default="3",
+        help="default: jaxgear fit's --seed (the issue's: 3); a list (3,4,5) runs each",
+    )
     ap.add_argument("--predict-s", type=float, default=2.0)
     ap.add_argument("--out-dir", default="docs")
     ap.add_argument("--dt", type=float, default=jg.DEFAULT_DT, help="integration step [s]")
@@ -409,7 +449,12 @@ def main():
     a.measured_s = 2.0 if a.measured_s is None else a.measured_s
     a.seed = (7 if a.case == "default" else 5) if a.seed is None else a.seed
     cases = {"synthetic": synthetic, "real": real, "default": default, "methods": methods}
-    result = cases[a.case](a)
+    seeds = [int(v) for v in a.fit_seed.split(",")]
+    if a.case == "default" and len(seeds) > 1:
+        result = default_seeds(a, seeds)
+    else:
+        a.fit_seed = seeds[0]
+        result = cases[a.case](a)
     text = json.dumps(result, indent=1)
     print(text)
     if a.json:
