@@ -9,13 +9,20 @@ def add_parsers(sub) -> None:
 
     names = ", ".join(rig_names())
     q = sub.add_parser("params", help="print a rig's parameters as TOML")
-    q.add_argument("--rig", default=DEFAULT_RIG, help=f"built-in rig: {names}")
     q.add_argument(
-        "--fittable", action="store_true", help="only what `jaxgear fit` trains by default"
+        "--rig", default=DEFAULT_RIG, help=f"built-in rig: {names} (default {DEFAULT_RIG})"
+    )
+    q.add_argument(
+        "--fittable",
+        action="store_true",
+        help="only the rig parameters `jaxgear fit` trains by default (it also fits the "
+        "excitation level operating.force_psd, which it turns on)",
     )
     q.set_defaults(handler=run_params)
     d = sub.add_parser("dofs", help="print a rig's DOF table")
-    d.add_argument("--rig", default=DEFAULT_RIG, help=f"built-in rig: {names}")
+    d.add_argument(
+        "--rig", default=DEFAULT_RIG, help=f"built-in rig: {names} (default {DEFAULT_RIG})"
+    )
     d.set_defaults(handler=run_dofs)
 
 

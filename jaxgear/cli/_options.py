@@ -55,7 +55,8 @@ def add_rig_options(p: argparse.ArgumentParser, *, fault: str, rig_help: str | N
         action="append",
         default=[],
         metavar="PATH=VALUE",
-        help="override one parameter, e.g. blocks.de.geometry.kb=9e9 (repeatable)",
+        help="override one parameter, e.g. operating.shaft_hz=12 or (CWRU) "
+        "blocks.de.geometry.kb=9e9; the paths: jaxgear params (repeatable)",
     )
     p.add_argument(
         "--fault",
@@ -71,8 +72,16 @@ def add_rig_options(p: argparse.ArgumentParser, *, fault: str, rig_help: str | N
         help="fault slot width 2x [mm] (default by kind: 0.1778 mm = 0.007 in for races, "
         "0.5 mm for a ball)",
     )
-    p.add_argument("--bearing", help="catalogue bearing for the sensor's block (e.g. skf6205)")
-    p.add_argument("--shaft-hz", type=float, default=None, help="shaft speed [Hz]")
+    p.add_argument(
+        "--bearing",
+        help="catalogue bearing for the sensor's block (e.g. skf6205; default the rig's)",
+    )
+    p.add_argument(
+        "--shaft-hz",
+        type=float,
+        default=None,
+        help="shaft speed [Hz] (default the rig's: UNSW 10, CWRU 29.95, MFPT 25)",
+    )
 
 
 def build_rig(a: argparse.Namespace):

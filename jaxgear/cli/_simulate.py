@@ -15,7 +15,12 @@ def add_parser(sub) -> None:
     s.add_argument("--seed", type=int, default=0, help="slip seed (0); noise uses seed+1")
     s.add_argument("--duration", type=float, default=1.0, help="recorded duration [s] (1.0)")
     s.add_argument("--fs", type=float, default=48000.0, help="output sample rate [Hz] (48000)")
-    s.add_argument("--dt", type=float, default=None, help="largest integration step [s]")
+    s.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        help="largest integration step [s] (default 3.5e-6, shrunk to divide 1/fs)",
+    )
     s.add_argument("--noise", type=float, default=0.0, help="white noise std [m/s^2] (0)")
     s.add_argument(
         "--precision",

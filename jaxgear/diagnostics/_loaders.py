@@ -16,6 +16,7 @@ import pathlib
 import re
 import tempfile
 import uuid
+import warnings
 
 import numpy as np
 
@@ -256,7 +257,12 @@ def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
         if fs is None:
             raise ParameterError(f"{p.name}: {ext} files carry no sample rate; give --fs")
         try:
-            x = np.load(p, allow_pickle=False) if ext == ".npy" else np.loadtxt(p, delimiter=",")
+            with warnings.catch_warnings():  # an empty file: the size check below says so
+                warnings.simplefilter("ignore", UserWarning)
+                if ext == ".npy":
+                    x = np.load(p, allow_pickle=False)
+                else:
+                    x = np.loadtxt(p, delimiter=",")
         except Exception as e:
             raise ParameterError(f"{p.name}: cannot read as {ext} ({e})") from None
         x = np.asarray(x, dtype=float)
