@@ -178,6 +178,7 @@ def default(a):
             row["within_tolerance"] = bool(abs(err) < tol[r["kind"]])
             ok = ok and row["within_2_std"] and row["within_tolerance"]
         rows[p] = row
+    ok = ok and rc == 0 and bool(rows)  # a fit that failed meets no target
     ident = {p for p, r in rows.items() if r["status"] == "identified"}
     need = {"blocks.de.res_k", "blocks.de.res_c", "blocks.de.ped_ky"}
     return {
@@ -222,6 +223,8 @@ def default_seeds(a, seeds):
     runs tell a miscalibrated std (rms z >> 1) from an unlucky run."""
     import copy
 
+    if len(set(seeds)) != len(seeds):
+        raise SystemExit(f"--fit-seed lists a seed twice: {seeds}")
     runs = {}
     for s in seeds:
         b = copy.copy(a)
@@ -241,7 +244,8 @@ def default_seeds(a, seeds):
             "converged": sum(bool(run["converged"]) for run in runs.values()),
             "fit_wall_s_median": float(np.median([run["fit_wall_s"] for run in runs.values()])),
             "identified_z": {"n": len(z), "rms": float(np.sqrt(np.mean(np.square(z)))),
-                             "max": float(np.max(z)), "over_2": int(np.sum(np.asarray(z) > 2))},
+                             "max": float(np.max(z)), "over_2": int(np.sum(np.asarray(z) > 2))}
+            if z else {"n": 0},
         },  # fmt: skip
         "runs": runs,
     }

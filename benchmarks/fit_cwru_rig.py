@@ -162,6 +162,12 @@ def main() -> None:
     if names[0] != "97":
         sys.exit("--records must start with 97 (the healthy record, the rig shipped)")
     d48, d12 = (float(v) for v in a.durations.split(","))
+    from predict_cwru_faults import FILES as PREDICTABLE
+
+    bad = [n for n in a.predict.split(",") if n not in PREDICTABLE]
+    if bad:  # checked before the fit, not after it
+        sys.exit(f"--predict: no known fault record {', '.join(bad)}; known: "
+                 f"{', '.join(PREDICTABLE)}")  # fmt: skip
     t_all = time.perf_counter()
 
     channels = [c.strip().upper() for c in a.channels.split(",")]

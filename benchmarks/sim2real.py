@@ -431,7 +431,10 @@ def simulated_features(store: pathlib.Path, piece_s: float, seed: int = 0,
 
 def classifiers(seed: int = 0) -> dict:
     """The candidate classifiers, hyper-parameters fixed a priori (library defaults
-    or textbook values; none tuned on any data)."""
+    or textbook values; none tuned on any data). The forest has 1000 trees: more trees
+    only lower the variance of its votes, and at 300 the measured accuracy of the same
+    design moved by 0.12 between forest seeds (0.50-0.62, docs/sim2real.json of stop
+    24), a spread that the report's `seed_spread_on_measured` must not hide."""
     from sklearn.ensemble import HistGradientBoostingClassifier, RandomForestClassifier
     from sklearn.linear_model import LogisticRegression
     from sklearn.pipeline import make_pipeline
@@ -439,7 +442,7 @@ def classifiers(seed: int = 0) -> dict:
 
     return {
         "forest": RandomForestClassifier(
-            n_estimators=300, min_samples_leaf=2, class_weight="balanced", random_state=seed
+            n_estimators=1000, min_samples_leaf=2, class_weight="balanced", random_state=seed
         ),
         "boosting": HistGradientBoostingClassifier(
             max_depth=3,

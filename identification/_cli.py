@@ -218,7 +218,13 @@ def _run(a) -> None:
     recs, xs, rigs, targets = [], [], [], []  # targets: per recording, one per channel
     rig_name = a.rig
     for k, path in enumerate(a.measured):
-        per_channel = [jg.load_recording(path, channel=c, fs=a.fs) for c in channels]
+        # a CWRU fan-end file loads its FE channel by default, but the fit reads the rig's
+        # sensor (the drive end's): without --channel, its DE channel
+        fan_end = str(path).lower().endswith(".mat") and "_Fan_End_" in os.path.basename(path)
+        per_channel = [
+            jg.load_recording(path, channel=("DE" if c is None and fan_end else c), fs=a.fs)
+            for c in channels
+        ]
         rec = per_channel[0]
         x = rec.accel  # m/s^2, whatever the file's unit (CWRU and MFPT: g)
         if rig_name is None:

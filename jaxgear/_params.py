@@ -320,15 +320,19 @@ def with_modes(rig: Rig, block: str, modes: dict[str, SensorMode]) -> Rig:
 
 def _add_modes(rig: Rig, data: dict) -> Rig:
     """The sensor modes a config names that ``rig`` lacks, added (a mode is structure:
-    its name decides the parameter paths; its values are then set as any other)."""
+    its name decides the parameter paths; its values are then set as any other). A
+    config whose modes of a block share no name with ``rig``'s is another mode set (a
+    refit, e.g. ``m01..m12`` over a rig's ``m1..m3``): it replaces them; one that names
+    some of them edits those and adds the rest."""
     for block, table in (data.get("blocks") or {}).items():
         new = (table.get("modes") or {}) if isinstance(table, dict) else {}
-        if block not in rig.blocks or not isinstance(new, dict):
+        if block not in rig.blocks or not isinstance(new, dict) or not new:
             continue  # set_path reports the unknown path
         have = rig.blocks[block].modes
         missing = {n: SensorMode(freq_hz=1.0) for n in new if n not in have}
         if missing:
-            rig = with_modes(rig, block, {**have, **missing})
+            kept = have if set(new) & set(have) else {}
+            rig = with_modes(rig, block, {**kept, **missing})
     return rig
 
 

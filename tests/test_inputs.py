@@ -26,7 +26,7 @@ def test_the_normal_baseline_is_read_at_48_khz_under_any_of_its_names(data_dir, 
     (normal_<load>_<record>.mat) or the bare record number must not fall back to 12 kHz
     (read at 12 kHz, record 97 reads as a clear ball fault)."""
     m = {k.replace("X097", "X100"): v for k, v in _vars(data_dir / "cwru/normal_0_97.mat").items()}
-    for name in ("normal_3_100.mat", "100.mat"):
+    for name in ("normal_3_100.mat", "100.mat"):  # CWRU's own downloads: <record>.mat
         scipy.io.savemat(tmp_path / name, m)
         rec = load(tmp_path / name)
         assert rec.fs == 48000.0 and rec.meta["record"] == "100", rec.meta
@@ -40,13 +40,14 @@ def test_the_normal_baseline_is_read_at_48_khz_under_any_of_its_names(data_dir, 
 def test_a_file_of_several_records_reads_the_one_its_name_names(data_dir, tmp_path):
     both = {**_vars(data_dir / "cwru/12k_Drive_End_B007_0_118.mat"),
             **_vars(data_dir / "cwru/12k_Drive_End_IR007_0_105.mat")}  # fmt: skip
-    path = tmp_path / "12k_Drive_End_IR007_0_105.mat"
-    scipy.io.savemat(path, both)
-    rec = load(path)
-    assert rec.meta["variable"] == "X105_DE_time"
-    np.testing.assert_array_equal(rec.signal, both["X105_DE_time"].ravel())
-    assert rec.shaft_hz == pytest.approx(float(both["X105RPM"].ravel()[0]) / 60)
-    assert any("read X105_DE_time" in n for n in rec.meta["notes"])
+    for name in ("12k_Drive_End_IR007_0_105.mat", "105.mat"):
+        path = tmp_path / name
+        scipy.io.savemat(path, both)
+        rec = load(path)
+        assert rec.meta["variable"] == "X105_DE_time", name
+        np.testing.assert_array_equal(rec.signal, both["X105_DE_time"].ravel())
+        assert rec.shaft_hz == pytest.approx(float(both["X105RPM"].ravel()[0]) / 60)
+        assert any("read X105_DE_time" in n for n in rec.meta["notes"])
 
 
 def test_channels_are_checked_and_a_fan_end_record_reads_its_own(data_dir):
@@ -69,6 +70,13 @@ def test_a_table_with_a_time_column_reads_the_signal(tmp_path):
     assert "time axis" in rec.meta["notes"][0]
     with pytest.raises(jg.ParameterError, match="time axis at 12000 Hz, but --fs is 48000"):
         load(path, fs=48000.0)
+    six = tmp_path / "six.csv"  # a time column written to 6 digits, as spreadsheets do
+    np.savetxt(six, np.c_[np.arange(x.size) / 12000.0, x], fmt="%.6f", delimiter=",")
+    assert np.allclose(load(six, fs=12000.0).signal, x, atol=1e-6)
+    index = tmp_path / "index.csv"
+    np.savetxt(index, np.c_[np.arange(x.size), x], delimiter=",")
+    rec = load(index, fs=12000.0)
+    assert np.allclose(rec.signal, x) and "sample index" in rec.meta["notes"][0]
     np.save(tmp_path / "one.npy", np.c_[x, 2 * x])  # no time column: the first, as before
     np.testing.assert_array_equal(load(tmp_path / "one.npy", fs=12000.0).signal, x)
 
@@ -82,6 +90,9 @@ def test_outputs_never_overwrite_the_input_and_bad_geometry_is_named(data_dir, t
     assert path.read_bytes() == src.read_bytes()
     assert main(["diagnose", str(path), "--geometry", "9.5,7.94,39.04,0"]) == 2
     assert "positive integer, got 9.5" in capsys.readouterr().err
+    for n in ("inf", "nan"):
+        assert main(["diagnose", str(path), "--geometry", f"{n},7.94,39.04,0"]) == 2
+        assert "positive integer" in capsys.readouterr().err
     assert main(["diagnose", str(path), "--geometry", "9,7.94,39.04,0", "--bearing",
                  "skf6205"]) == 2  # fmt: skip
     assert "not both" in capsys.readouterr().err

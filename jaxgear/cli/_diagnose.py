@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 
 from ._options import say
@@ -97,7 +98,7 @@ def run(a) -> None:
             raise jg.ParameterError(
                 f"--geometry expects N,D_BALL_MM,D_PITCH_MM,ALPHA_DEG, got {a.geometry!r}"
             ) from None
-        if not (n == int(n) and n > 0):
+        if not (math.isfinite(n) and n == int(n) and n > 0):
             raise jg.ParameterError(f"--geometry: the number of balls must be a positive "
                                     f"integer, got {n:g}")  # fmt: skip
         if a.bearing is not None:

@@ -49,8 +49,9 @@ SPEED_HELP = (
     "held outside). The .npz then carries the shaft angle and tacho pulses as always"
 )
 MAX_SAMPLES = 10**8  # output samples of one simulate run (0.75 GiB of float64)
-#: integration steps of one simulate run: the solver keeps about 190 bytes a step
-#: (measured: 0.94 GB for 5e6 steps), so 2e7 steps are about 4 GB; 104 s at the default step
+#: integration steps of one simulate run (settling included): the solver keeps about 190
+#: bytes a step (measured: 0.94 GB for 5e6 steps), so 2e7 steps are about 4 GB; about 69 s
+#: at the default step
 MAX_STEPS = 2 * 10**7
 RATE_FRACTION_FS = 0.15  # fault and mesh lines below 0.15 fs: 3 harmonics under 0.45 fs
 STEPS_PER_PERIOD = 50  # integration steps per period of the fastest fault or mesh line
@@ -126,8 +127,9 @@ def run(a) -> None:
     plan, dt_used = make_plan(a.duration, a.fs, channels=(rig.sensor,), **kw)  # bad sizes fail
     if plan.n_steps > MAX_STEPS:
         raise jg.ParameterError(
-            f"--duration {a.duration:g} s at a step of {dt_used:.3g} s is {plan.n_steps:.3g} "
-            f"integration steps (about {190 * plan.n_steps / 1e9:.3g} GB); one run is limited "
+            f"--duration {a.duration:g} s (and the settling) at a step of {dt_used:.3g} s is "
+            f"{plan.n_steps:.3g} integration steps (about {190 * plan.n_steps / 1e9:.3g} GB); "
+            "one run is limited "
             f"to {MAX_STEPS:.0e}: shorten --duration, use a larger --dt, or build a dataset "
             "(jaxgear dataset) of shorter records"
         )

@@ -128,7 +128,8 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
             f"{path.name}: no CWRU channel {channel!r} (expected a variable X<record>_"
             f"{channel}_time; this file has channels {', '.join(chans) or 'none'})"
         )
-    named = re.search(r"_(\d+)\.mat$", path.name)  # the archive's names end in _<record>
+    # the archive's names end in _<record>; CWRU's own downloads are <record>.mat
+    named = re.search(r"(?:^|_)(\d+)\.mat$", path.name)
     number = named.group(1).lstrip("0") if named else None
 
     def record_of(key):
@@ -140,7 +141,10 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
     if len(hit) > 1:
         notes.append(f"the file holds {', '.join(hit)}: read {var}")
     rpm_key = next((k for k in keys if k == f"X{var[1:].split('_')[0]}RPM"), None)
-    rpm_key = rpm_key or next((k for k in keys if k.endswith("RPM")), None)
+    if rpm_key is None:
+        rpm_key = next((k for k in keys if k.endswith("RPM")), None)
+        if rpm_key is not None:
+            notes.append(f"the speed is {rpm_key}, the only RPM variable (not {var}'s record's)")
     rpm = float(np.ravel(m[rpm_key])[0]) if rpm_key else None
     if number is not None and number != record:
         notes.append(
@@ -182,8 +186,8 @@ def load(
     """Load a recording by its extension (.mat, .npz, .npy, .csv, .wav).
 
     Args:
-        channel: CWRU channel DE, FE or BA (default DE); for ``.npz``, an array name
-            (default ``accel``).
+        channel: CWRU channel DE, FE or BA (default DE; FE for a ``*_Fan_End_*`` file,
+            the faulted bearing's); for ``.npz``, an array name (default ``accel``).
         fs: sample rate [Hz]; required for .npy and .csv, overrides a CWRU default.
         unit: the signal's unit (``"g"`` or ``"m/s^2"``) for files that state none
             (.npy, .csv, .wav; default m/s^2, noted in ``meta["unit_assumed"]``); a
@@ -214,14 +218,19 @@ def load(
 
 def _first_signal_column(x: np.ndarray, fs: float, name: str) -> tuple[np.ndarray, str]:
     """The first column of a table (samples along axis 0), or the second where the first
-    is a time axis (increasing in equal steps), whose step must agree with ``fs``."""
+    is a sample index (0, 1, 2, ...) or a time axis (a straight line, within 1 % of a
+    step: time columns are often written to 6 digits or in float32), whose step must
+    agree with ``fs``."""
     col = x[:, 0]
-    step = np.diff(col)
-    if x.shape[1] < 2 or col.size < 3 or not np.all(step > 0):
+    if x.shape[1] < 2 or col.size < 3 or not np.all(np.diff(col) > 0):
         return col, ""
-    if np.ptp(step) > 1e-6 * abs(float(np.mean(step))):
-        return col, ""
-    rate = 1.0 / float(np.mean(step))
+    k = np.arange(col.size)
+    step = (col[-1] - col[0]) / (col.size - 1)
+    if np.max(np.abs(col - (col[0] + k * step))) > 0.01 * step:
+        return col, ""  # not equally spaced: a signal that happens to rise
+    if np.array_equal(col, col[0] + k):
+        return x[:, 1], "the first column is a sample index: read the second"
+    rate = 1.0 / float(step)
     if abs(rate / fs - 1.0) > RATE_TOL:
         raise ParameterError(
             f"{name}: its first column is a time axis at {rate:g} Hz, but --fs is {fs:g} Hz"

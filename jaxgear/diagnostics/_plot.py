@@ -18,13 +18,14 @@ LINE_STYLES = {
 
 def figure_formats() -> set[str]:
     """File extensions matplotlib can write (png, pdf, svg, ...), lower case; pgf only
-    where a LaTeX engine (xelatex) is installed, which matplotlib's pgf backend needs."""
+    where the LaTeX engine matplotlib's pgf backend runs (``pgf.texsystem``) is installed."""
     import shutil
 
+    import matplotlib
     from matplotlib.backend_bases import FigureCanvasBase
 
     formats = {k.lower() for k in FigureCanvasBase.get_supported_filetypes()}
-    if shutil.which("xelatex") is None:
+    if shutil.which(matplotlib.rcParams["pgf.texsystem"]) is None:
         formats.discard("pgf")
     return formats
 
