@@ -31,10 +31,28 @@ def test_the_normal_baseline_is_read_at_48_khz_under_any_of_its_names(data_dir, 
         rec = load(tmp_path / name)
         assert rec.fs == 48000.0 and rec.meta["record"] == "100", rec.meta
         assert not rec.meta.get("fs_assumed")
-    other = {k.replace("X100", "X226"): v for k, v in m.items()}
-    scipy.io.savemat(tmp_path / "226.mat", other)  # a number of no known rate: said so
-    rec = load(tmp_path / "226.mat")
-    assert rec.fs == 12000.0 and any("12000 Hz assumed" in n for n in rec.meta["notes"])
+
+
+
+def test_a_name_without_a_rate_gets_it_from_the_shaft_lines(data_dir, tmp_path):
+    """CWRU's own downloads are named <record>.mat, which says no rate: a record whose
+    shaft harmonics stand out when it is read at 48 kHz is at 48 kHz (the twelve 12 kHz
+    and three 48 kHz shared records all come out right under their bare numbers)."""
+    for name, rate in (("48k_Drive_End_OR007@3_0_148.mat", 48000.0),
+                       ("48k_Drive_End_B021_0_226.mat", 48000.0),
+                       ("12k_Drive_End_IR007_0_105.mat", 12000.0),
+                       ("12k_Drive_End_B021_0_222.mat", 12000.0)):  # fmt: skip
+        bare = tmp_path / (name.rsplit("_", 1)[1])
+        bare.write_bytes((data_dir / "cwru" / name).read_bytes())
+        rec = load(bare)
+        assert rec.fs == rate, (name, rec.meta)
+        note = "read at 48000 Hz" if rate == 48000.0 else "12000 Hz assumed"
+        assert any(note in n for n in rec.meta["notes"]), rec.meta["notes"]
+    m = _vars(data_dir / "cwru/48k_Drive_End_OR007@3_0_148.mat")
+    del m["X148RPM"]  # no speed: no inference, the 12 kHz default, said so
+    scipy.io.savemat(tmp_path / "148.mat", m)
+    rec = load(tmp_path / "148.mat")
+    assert rec.fs == 12000.0 and rec.meta["fs_assumed"]
 
 
 def test_a_file_of_several_records_reads_the_one_its_name_names(data_dir, tmp_path):
