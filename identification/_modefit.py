@@ -42,7 +42,12 @@ Nyquist frequency adds its skirt there, as the simulator's filter does); ``zeta`
 `ZETA_BOUNDS`; and ``|gain| <= 1 / (2 zeta)``, the
 peak amplification of a base-driven single-degree-of-freedom oscillator whose whole
 motion the sensor reads. Without that bound a fit pairs two strong, broad modes of
-opposite sign that nearly cancel, matching fine structure with unphysical gains.
+opposite sign that nearly cancel, matching fine structure with unphysical gains. Within
+it pairs still formed (3748 / 3752 Hz, gains +13.4 / -12.0): a new mode is therefore kept
+only from a start whose solution has no cancelling pair in any block (two modes of
+opposite gain, each within the other's half-power band: `_cancelling_pairs`); where every
+start makes one, the mode is not added and that block gets one mode fewer (``history``
+says so).
 """
 
 from __future__ import annotations
@@ -153,6 +158,18 @@ class ModeFit:
             "message": self.message,
             "modes": modes,
         }
+
+
+def _paired(blocks: dict) -> bool:
+    """Whether any block's (freq, zeta, gain) arrays hold a cancelling pair
+    (`_cancelling_pairs`' rule)."""
+    for freq, zeta, gain in blocks.values():
+        f, z, g = (np.asarray(v, dtype=float) for v in (freq, zeta, gain))
+        for i in range(f.size):
+            for j in range(i + 1, f.size):
+                if abs(math.log(f[j] / f[i])) < min(z[i], z[j]) and g[i] * g[j] < 0:
+                    return True
+    return False
 
 
 def _cancelling_pairs(modes: dict) -> list[list[str]]:
@@ -461,7 +478,18 @@ def fit_modes(
         sizes[b] += 1
         starts = [np.insert(theta, at, [lf, lz, q]), np.insert(theta, at, [lf, lz, -q])]
         starts.append(_grid_start(theta, at, f[j], lambda x, s=dict(sizes): residuals(x, s)))
-        res = min((solve(x, sizes) for x in starts), key=lambda r: r.cost)
+        results = sorted((solve(x, sizes) for x in starts), key=lambda r: r.cost)
+        valid = [r for r in results if not _paired(unpack(jnp.asarray(r.x), sizes))]
+        if not valid:  # the mode fits only as one of a cancelling pair: not added
+            sizes[b] -= 1
+            counts[b] -= 1
+            history.append({"modes": dict(sizes), "rms_db": history[-1]["rms_db"],
+                            "dropped": f"{b}: a new mode at {f[j]:.0f} Hz made a "
+                                       "cancelling pair from every start"})  # fmt: skip
+            if progress:
+                print(f"modes: {history[-1]['dropped']}: not added", file=sys.stderr)
+            continue
+        res = valid[0]
         theta = res.x
         history.append({"modes": dict(sizes), "rms_db": rms(theta, sizes)})
         if progress:

@@ -156,6 +156,13 @@ def test_report_flags_a_cancelling_pair_of_modes():
         message="ftol", freq_bounds_hz=(500.0, 26000.0),
     )  # fmt: skip
     assert fit.report()["cancelling_pairs"] == {"de": [["m1", "m2"]]}
+    from identification._modefit import _paired  # the guard fit_modes applies, same rule
+
+    arrays = [np.array([[m.freq_hz, m.zeta, m.gain] for m in modes.values()]).T]
+    assert _paired({"de": tuple(arrays[0])})
+    resolved = {k: m for k, m in modes.items() if k != "m2"}
+    assert not _paired({"de": tuple(np.array([[m.freq_hz, m.zeta, m.gain]
+                                              for m in resolved.values()]).T)})  # fmt: skip
 
 
 def test_add_modes_finds_a_known_mode_from_its_spectrum():
