@@ -20,6 +20,11 @@ pieces. So the measured family score is the median over the record's disjoint pi
 of ``--duration`` seconds, and the simulated one the median over the seeds. The
 measured verdict and kurtogram band are the whole record's (the most reliable reading).
 
+``--background healthy`` is a diagnostic, not a model: the rig's random bearing force
+is turned off and the healthy record 97 (decimated to the record's rate) is added at the
+sensor, to see where the simulated impacts would stand out over a background that does
+not come through the bearing (README, "Predictions at the known size").
+
 ``--width-mm`` gives every record that slot width instead (what a size fitted from the
 envelope would have to resolve: module notes of the README's "Predictions at the known
 size").
@@ -62,12 +67,32 @@ def faulted(rig, kind: str, width_m: float, shaft_hz: float):
     return jg.with_fault(r, "de", jg.fault(kind, width_m, angle=angle))
 
 
-def predict(rig, data: pathlib.Path, records=tuple(FILES), duration: float = 1.0,
-            seeds=(5, 6, 7), dt: float = 6e-6, width_m: dict | None = None) -> dict:  # fmt: skip
-    """The predictions of ``rig`` for ``records`` (module notes). ``width_m``: record ->
-    slot width [m] instead of the EDM size (e.g. a fitted one)."""
+def healthy_background(data: pathlib.Path, fs: float) -> np.ndarray:
+    """The healthy record 97's DE signal [m/s^2] at ``fs`` (decimated from 48 kHz with an
+    anti-alias FIR): a stand-in for the vibration from sources other than the bearing."""
+    import scipy.signal
+
     import jaxgear as jg
 
+    rec = jg.load_recording(pathlib.Path(data) / "cwru" / "normal_0_97.mat", channel="DE")
+    q = int(round(rec.fs / fs))
+    if q < 1 or abs(rec.fs / q - fs) > 1e-6 * fs:
+        raise SystemExit(f"--background healthy needs fs dividing {rec.fs:g} Hz, got {fs:g}")
+    return scipy.signal.decimate(rec.accel, q, ftype="fir") if q > 1 else rec.accel
+
+
+def predict(rig, data: pathlib.Path, records=tuple(FILES), duration: float = 1.0,
+            seeds=(5, 6, 7), dt: float = 6e-6, width_m: dict | None = None,
+            background: str = "rig") -> dict:  # fmt: skip
+    """The predictions of ``rig`` for ``records`` (module notes). ``width_m``: record ->
+    slot width [m] instead of the EDM size (e.g. a fitted one). ``background``: ``rig``
+    (the rig's own random bearing force) or ``healthy`` (a diagnostic, not a model: the
+    bearing force off and record 97's signal added at the sensor, a different stretch of
+    it for each seed)."""
+    import jaxgear as jg
+
+    if background not in ("rig", "healthy"):
+        raise SystemExit(f"background must be rig or healthy, got {background!r}")
     geometry = jg.bearing("skf6205")
     out = {}
     for n in records:
@@ -84,10 +109,17 @@ def predict(rig, data: pathlib.Path, records=tuple(FILES), duration: float = 1.0
             jg.diagnose(rec.accel[i * m : (i + 1) * m], rec.fs, geometry, shaft)
             for i in range(rec.accel.size // m)
         ]
+        if background == "healthy":
+            r = jg.set_path(r, "operating.force_psd", 0.0)
+            bg = healthy_background(data, rec.fs)
+            if bg.size < len(seeds) * m:
+                raise SystemExit("record 97 is too short for that many seeds at --duration")
         sims = []
-        for s in seeds:
-            sig = jg.simulate(r, duration=duration, fs=rec.fs, dt=dt, seed=int(s))
-            sims.append(jg.diagnose(np.asarray(sig.accel), rec.fs, geometry, shaft))
+        for i, s in enumerate(seeds):
+            sig = np.asarray(jg.simulate(r, duration=duration, fs=rec.fs, dt=dt, seed=int(s)).accel)
+            if background == "healthy":
+                sig = sig + bg[i * m : i * m + sig.size]
+            sims.append(jg.diagnose(sig, rec.fs, geometry, shaft))
         meas_score = float(np.median([d.scores[kind] for d in pieces]))
         sim_score = float(np.median([d.scores[kind] for d in sims]))
         band = sims[0].band_hz
@@ -151,6 +183,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--dt", type=float, default=6e-6, help="integration step [s]")
     ap.add_argument("--width-mm", type=float, default=None,
                     help="slot width [mm] for every record instead of its EDM size")  # fmt: skip
+    ap.add_argument("--background", choices=("rig", "healthy"), default="rig",
+                    help="rig: the rig's random bearing force; healthy: a diagnostic, the "
+                    "force off and the healthy record 97 added at the sensor")  # fmt: skip
     ap.add_argument("--json", default=None, help="write the report here too")
     a = ap.parse_args(argv)
     records = [r.strip() for r in a.records.split(",")]
@@ -175,11 +210,13 @@ def main(argv=None) -> dict:
         rig = jg.load_config(pathlib.Path(a.rig).read_text())
     t0 = time.perf_counter()
     widths = None if a.width_mm is None else dict.fromkeys(records, a.width_mm * 1e-3)
-    preds = predict(rig, pathlib.Path(a.data), records, a.duration, seeds, a.dt, widths)
+    preds = predict(rig, pathlib.Path(a.data), records, a.duration, seeds, a.dt, widths,
+                    a.background)  # fmt: skip
     out = {
         "command": "python benchmarks/predict_cwru_faults.py "
         + " ".join(sys.argv[1:] if argv is None else argv),
         "rig": a.rig,
+        "background": a.background,
         "duration_s": a.duration,
         "dt": a.dt,
         "summary": summary(preds),
