@@ -53,18 +53,14 @@ import jax  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
+from predict_cwru_faults import FILES as FAULT_FILES  # noqa: E402  (benchmarks/ on the path)
+from predict_cwru_faults import faulted, predict, summary  # noqa: E402
 
 import identification as idf  # noqa: E402
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 INCH = 25.4e-3
-FILES = {
-    "97": ("normal_0_97.mat", None, None),
-    "105": ("12k_Drive_End_IR007_0_105.mat", "inner", 0.007),
-    "130": ("12k_Drive_End_OR007@6_0_130.mat", "outer", 0.007),
-    "209": ("12k_Drive_End_IR021_0_209.mat", "inner", 0.021),
-    "234": ("12k_Drive_End_OR021@6_0_234.mat", "outer", 0.021),
-}
+FILES = {"97": ("normal_0_97.mat", None, None), **FAULT_FILES}
 #: DE block parameters fitted (shared); with the FE channel, the FE block's too.
 PATHS = [f"blocks.de.{f}" for f in jg.FITTABLE]
 FE_PATHS = [f"blocks.fe.{f}" for f in jg.FITTABLE]
@@ -77,11 +73,9 @@ MOUNT_FLOOR = 5e7
 
 
 def _rig_for(base, rec, kind, width):
-    r = jg.set_path(base, "operating.shaft_hz", float(rec.shaft_hz))
-    if kind is not None:
-        angle = jg.load_zone_angle(r, "de") if kind == "outer" else None
-        r = jg.with_fault(r, "de", jg.fault(kind, width, angle=angle))
-    return r
+    if kind is None:
+        return jg.set_path(base, "operating.shaft_hz", float(rec.shaft_hz))
+    return faulted(base, kind, width, float(rec.shaft_hz))
 
 
 def _settings(fs):
@@ -162,12 +156,10 @@ def main() -> None:
     if names[0] != "97":
         sys.exit("--records must start with 97 (the healthy record, the rig shipped)")
     d48, d12 = (float(v) for v in a.durations.split(","))
-    from predict_cwru_faults import FILES as PREDICTABLE
-
-    bad = [n for n in a.predict.split(",") if n not in PREDICTABLE]
+    bad = [n for n in a.predict.split(",") if n not in FAULT_FILES]
     if bad:  # checked before the fit, not after it
         sys.exit(f"--predict: no known fault record {', '.join(bad)}; known: "
-                 f"{', '.join(PREDICTABLE)}")  # fmt: skip
+                 f"{', '.join(FAULT_FILES)}")  # fmt: skip
     t_all = time.perf_counter()
 
     channels = [c.strip().upper() for c in a.channels.split(",")]
@@ -339,8 +331,6 @@ def main() -> None:
     # predictions beside the measured fault records: the healthy fitted rig (the one
     # shipped) at each record's speed with its known fault, compared at equal length
     # (benchmarks/predict_cwru_faults.py, whose notes say why)
-    from predict_cwru_faults import predict, summary
-
     preds = predict(fitted[0], data.parent, a.predict.split(","), a.predict_s, dt=a.dt)
 
     edm = 0.007 * INCH

@@ -162,13 +162,12 @@ class ModeFit:
 
 def _paired(blocks: dict) -> bool:
     """Whether any block's (freq, zeta, gain) arrays hold a cancelling pair
-    (`_cancelling_pairs`' rule)."""
-    for freq, zeta, gain in blocks.values():
-        f, z, g = (np.asarray(v, dtype=float) for v in (freq, zeta, gain))
-        for i in range(f.size):
-            for j in range(i + 1, f.size):
-                if abs(math.log(f[j] / f[i])) < min(z[i], z[j]) and g[i] * g[j] < 0:
-                    return True
+    (`_cancelling_pairs`)."""
+    for arrays in blocks.values():
+        rows = np.asarray([np.asarray(v, dtype=float) for v in arrays]).T
+        modes = {i: dict(zip(("freq_hz", "zeta", "gain"), r)) for i, r in enumerate(rows)}
+        if _cancelling_pairs(modes):
+            return True
     return False
 
 

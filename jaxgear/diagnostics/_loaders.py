@@ -170,6 +170,8 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
     rate = fs or meta.get("stated_fs") or meta.get("expected_fs")
     x = _finite(m[var], path.name)
     if rate is None and rpm and rpm > 0:
+        from ._speed import RATE_COMB_DB, shaft_comb_db
+
         level = shaft_comb_db(x, 48000.0, rpm / 60.0)
         if level is not None and level >= RATE_COMB_DB:
             rate = 48000.0
@@ -190,37 +192,6 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
         meta["notes"] = notes
     shaft = rpm / 60.0 if rpm and rpm > 0 else None
     return Recording(x, rate, shaft, meta, unit="g")
-
-
-#: shaft harmonics 1, 2, 3, 5, 6, 7 this far above the local median (mean, dB) at a trial
-#: rate say the record is at that rate. Measured on the shared CWRU records read at 48 kHz:
-#: 14.9-24.6 dB for the three 48 kHz records, -2.2 to 5.5 dB for the twelve 12 kHz ones
-#: (read 4x too fast, the "harmonics" fall between the real ones)
-RATE_COMB_DB = 10.0
-
-
-def shaft_comb_db(x, fs: float, shaft_hz: float) -> float | None:
-    """Mean level [dB above the local median] of the spectrum's largest bin near each of
-    the shaft harmonics 1, 2, 3, 5, 6, 7 (not 4: a record read 4x too slowly puts its
-    4th harmonic's multiples there) of ``x`` read at ``fs``; None when the record is
-    shorter than 1 s at ``fs`` (bins coarser than 1 Hz)."""
-    x = np.asarray(x, dtype=float)
-    if x.size < fs:
-        return None
-    p = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(x.size))) ** 2
-    df = fs / x.size
-    f = np.arange(p.size) * df
-    out = []
-    for h in (1, 2, 3, 5, 6, 7):
-        fh = h * shaft_hz
-        if fh > 0.45 * fs:
-            break
-        k, w = int(round(fh / df)), max(2, int(0.005 * fh / df))
-        win = (np.abs(f - fh) < max(5.0, 0.1 * fh)) & (np.abs(f - fh) > (w + 1) * df)
-        floor = float(np.median(p[win])) if win.any() else 0.0
-        peak = float(p[max(k - w, 1) : k + w + 1].max())
-        out.append(10.0 * np.log10(max(peak, 1e-300) / max(floor, 1e-300)))
-    return float(np.mean(out)) if out else None
 
 
 def load(

@@ -35,6 +35,37 @@ def _positive(v, what: str) -> float:
     return v
 
 
+#: shaft harmonics 1, 2, 3, 5, 6, 7 this far above the local median (mean, dB) at a trial
+#: rate say the record is at that rate (`shaft_comb_db`; the CWRU loader's test for a
+#: file whose name states no rate). Measured on the shared CWRU records read at 48 kHz:
+#: 15.0-24.5 dB for the three 48 kHz records, -2.1 to 5.4 dB for the twelve 12 kHz ones
+#: (read 4x too fast, the "harmonics" fall between the real ones)
+RATE_COMB_DB = 10.0
+
+
+def shaft_comb_db(x, fs: float, shaft_hz: float) -> float | None:
+    """Mean level [dB above the local median, `line_db`] of the shaft harmonics 1, 2, 3,
+    5, 6, 7 (not 4: a record read 4x too slowly puts its 4th harmonic's multiples there)
+    in the spectrum of ``x`` read at ``fs``; None when the record is shorter than 1 s at
+    ``fs`` (bins coarser than 1 Hz)."""
+    from ._spectra import line_db
+
+    x = np.asarray(x, dtype=float)
+    if x.size < fs:
+        return None
+    amp = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(x.size)))
+    df = fs / x.size
+    f = np.arange(amp.size) * df
+    out = []
+    for h in (1, 2, 3, 5, 6, 7):
+        fh = h * shaft_hz
+        if fh > 0.45 * fs:
+            break
+        w = max(2, int(0.005 * fh / df))  # the speed may drift 0.5 %
+        out.append(line_db(f, amp, fh, tol_bins=w, median_hz=max(5.0, 0.1 * fh))[0])
+    return float(np.mean(out)) if out else None
+
+
 def estimate_shaft_speed(
     x, fs: float, nominal: float, rel_range: float = 0.005, harmonics: int = 10
 ) -> float:
