@@ -4,9 +4,10 @@
 One 64-sample CWRU spec (4 fault kinds x 4 sizes x 4 slip seeds, random speed, 10 ms
 signals) is built once in this process. Three subprocesses build the same spec: a CLI
 run killed with SIGKILL once its first chunk is done, a ``--workers 2`` run, and a run
-on 2 host devices. They start before the in-process build so that the five
-compilations overlap (the suite runs on 2 cores). Stores are compared by SHA-256 of
-every array and by their attributes.
+on 2 host devices. They start after the in-process build, so that they load its
+program from the run's persistent compilation cache instead of compiling it again, all
+at once, on the suite's 2 cores. Stores are compared by SHA-256 of every array and by
+their attributes.
 """
 
 import hashlib
@@ -92,7 +93,7 @@ print(json.dumps({"devices": len(jax.devices()), "regenerated_equal": equal}))
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Start the three subprocess runs, then build the reference store here."""
+    """Build the reference store here, then start the three subprocess runs."""
     d = tmp_path_factory.mktemp("dataset")
     spec_file = d / "spec.toml"
     spec_file.write_text(SPEC)
@@ -104,6 +105,9 @@ def runs(tmp_path_factory):
         f"for i in $(seq 60000); do [ -e {killed}/done/c/0 ] && break; sleep 0.01; done\n"
         'kill -9 $pid; wait $pid; echo "rc=$?"'
     )
+    traces_before = sum(TRACES.values())
+    ref = d / "reference.zarr"
+    report = D.build_dataset(SPEC, ref, progress=False)
     procs = {
         "killed": subprocess.Popen(
             ["bash", "-c", watcher], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
@@ -126,9 +130,6 @@ def runs(tmp_path_factory):
             },
         ),
     }
-    traces_before = sum(TRACES.values())
-    ref = d / "reference.zarr"
-    report = D.build_dataset(SPEC, ref, progress=False)
     try:
         yield {
             "dir": d,
