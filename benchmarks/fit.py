@@ -53,9 +53,21 @@ import identification as idf  # noqa: E402
 DATA = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
+def _truth_modes(rig, text):
+    """``rig`` with the sensor modes ``F:ZETA:GAIN,...`` on its sensor's block."""
+    block = rig.sensor.split(".")[0]
+    modes = {}
+    for k, item in enumerate(text.split(",")):
+        f, z, g = (float(v) for v in item.split(":"))
+        modes[f"m{k + 1}"] = jg.SensorMode(freq_hz=f, zeta=z, gain=g)
+    return jg.with_modes(rig, block, modes)
+
+
 def synthetic(a):
     fs = 48000.0 if a.rig == "cwru" else 50000.0
     rig = idf.with_excitation(jg.rig(a.rig), 20000.0, a.force_psd)
+    if a.truth_modes:
+        rig = _truth_modes(rig, a.truth_modes)
     paths = a.params.split(",") if a.params else list(idf.fittable_paths(rig))
     t0 = time.perf_counter()
     sig = jg.simulate(
@@ -68,6 +80,12 @@ def synthetic(a):
     rng = np.random.default_rng(a.seed)
     true = np.array([float(np.asarray(jg.get_path(rig, p))) for p in paths])
     start = true * np.exp(rng.uniform(np.log(0.5), np.log(2.0), len(paths)))
+    # a mode's frequency starts where peak picking puts it (`add_modes`), within
+    # --mode-freq-spread of the truth, not anywhere in [0.5, 2]
+    u = rng.uniform(-1.0, 1.0, len(paths))
+    for i, p in enumerate(paths):
+        if p.endswith(".freq_hz"):
+            start[i] = true[i] * (1.0 + a.mode_freq_spread * u[i])
     res = idf.fit(
         rig,
         target,
@@ -100,7 +118,10 @@ def synthetic(a):
     return {
         "case": f"synthetic recovery, rig {a.rig}",
         "command": " ".join(sys.argv),
+        "n_params": len(paths),
         "settings": {
+            "truth_modes": a.truth_modes,
+            "mode_freq_spread": a.mode_freq_spread if a.truth_modes else None,
             "method": a.method,
             "steps": a.steps,
             "duration_s": a.duration,
@@ -442,6 +463,16 @@ def main():
         "--fit-seed",
         default="3",
         help="default: jaxgear fit's --seed (the issue's: 3); a list (3,4,5) runs each",
+    )
+    ap.add_argument(
+        "--truth-modes",
+        help="synthetic: sensor modes F:ZETA:GAIN,... on the truth rig's sensor block (fitted)",
+    )
+    ap.add_argument(
+        "--mode-freq-spread",
+        type=float,
+        default=0.05,
+        help="synthetic: a mode frequency starts within this fraction of the truth",
     )
     ap.add_argument("--predict-s", type=float, default=2.0)
     ap.add_argument("--out-dir", default="docs")

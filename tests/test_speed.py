@@ -112,9 +112,10 @@ def test_constant_profile_is_the_constant_speed_model():
 
 
 def test_one_compiled_program_for_constant_and_varying_speed():
-    """Every built-in profile kind has the rig's tree structure: no retrace."""
-    rig = jg.rig("cwru")
-    plan, dt = make_plan(0.003, 48000.0, channels=(rig.sensor,))
+    """Every built-in profile kind has the rig's tree structure: no retrace. (The rig
+    and plan of the test above: its program comes from the compilation cache.)"""
+    rig = jg.with_fault(jg.rig("cwru"), "de", jg.fault("inner", 0.2e-3))
+    plan, dt = make_plan(0.02, 48000.0, channels=(rig.sensor,))
     traj = eqx.filter_jit(eqx.debug.assert_max_traces(trajectory, max_traces=1))
     hz = float(rig.operating.shaft_hz)
     for h, p in ((hz, constant_profile()), ramp(hz, 2 * hz, 0.01), sine_speed(hz, 0.1, 5.0),
