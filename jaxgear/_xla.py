@@ -16,6 +16,14 @@ the ``jaxgear`` command, the tests, the benchmarks and the notebooks call
 
     XLA_FLAGS="$(python -c 'import jaxgear; print(jaxgear.recommended_xla_flags())')"
 
+On jaxlib 0.8-0.10 a third flag, ``--xla_cpu_use_fusion_emitters=false``, compiles
+with XLA's older loop emitters: our programs (many small elementwise ops in one loop)
+compile 15-20 % faster and run as fast (paired runs in fresh processes on 2 cores,
+medians: CWRU simulate 0.2 s with its compile 6.2 -> 5.2 s, a two-step CWRU fit 23.2 ->
+18.8 s; steady UNSW run 1.16 vs 1.17 s; results equal to 1e-14 relative). It is left out
+of later jaxlib versions, where it has not been checked: XLA aborts on a flag it does
+not know.
+
 On a GPU the flags are harmless (they apply to the CPU backend only).
 """
 
@@ -26,6 +34,9 @@ import warnings
 
 _THRESHOLD = "xla_cpu_small_while_loop_byte_threshold=1000000000"
 _YNN_OFF = "--xla_cpu_experimental_ynn_fusion_type="
+_EMITTERS_OFF = "--xla_cpu_use_fusion_emitters=false"
+#: jaxlib versions (major, minor) known to have the emitters flag (module docstring).
+_EMITTERS_FLAG_VERSIONS = ((0, 8), (0, 10))
 #: Environment variable that, set to 0, keeps `use_recommended_xla_flags` from acting.
 ENV_OPT_OUT = "JAXGEAR_XLA_FLAGS"
 
@@ -42,12 +53,16 @@ def _jaxlib_version() -> tuple[int, ...]:
 def recommended_xla_flags() -> str:
     """The ``XLA_FLAGS`` entries jaxgear recommends on the CPU (a string to export).
 
-    The YNN entry is included only on jaxlib >= 0.8: older XLA aborts on a flag it
-    does not know.
+    The YNN entry is included only on jaxlib >= 0.8, the emitters entry only on
+    jaxlib 0.8-0.10: XLA aborts on a flag it does not know.
     """
     flags = [f"--xla_backend_extra_options={_THRESHOLD}"]
-    if _jaxlib_version() >= (0, 8):
+    version = _jaxlib_version()
+    if version >= (0, 8):
         flags.append(_YNN_OFF)
+    lo, hi = _EMITTERS_FLAG_VERSIONS
+    if lo <= version[:2] <= hi:
+        flags.append(_EMITTERS_OFF)
     return " ".join(flags)
 
 
@@ -66,10 +81,11 @@ def _merge(current: str) -> str:
         out.append(p)
     if not have_threshold:
         out.append(f"--xla_backend_extra_options={_THRESHOLD}")
-    if _YNN_OFF in recommended_xla_flags() and not any(
-        p.startswith("--xla_cpu_experimental_ynn_fusion_type") for p in parts
-    ):
-        out.append(_YNN_OFF)
+    recommended = recommended_xla_flags().split()
+    for flag in (_YNN_OFF, _EMITTERS_OFF):  # added unless the user set them
+        name = flag.split("=", 1)[0]
+        if flag in recommended and not any(p.split("=", 1)[0] == name for p in parts):
+            out.append(flag)
     return " ".join(out)
 
 

@@ -58,36 +58,36 @@ def data_dir():
     return DATA
 
 
-#: Files in decreasing order of their time in a full run (--durations, stop 25's run on 2
-#: cores, an empty compilation cache): each test process takes the longest file left, so
+#: Files in decreasing order of their time in a full run (--durations=0, session 13's run on
+#: 2 cores, an empty compilation cache): each test process takes the longest file left, so
 #: the two finish together instead of one running a long file at the end while the
 #: other idles. Files not named keep their order, after these. xdist keeps this order
 #: only with ``--no-loadscope-reorder`` (pyproject's addopts); by default it sorts whole
 #: files by their number of tests, which put the one-test notebooks and the UNSW fit
 #: last (170 s of one process idle at the end, measured).
 _LONG_FIRST = (
-    "test_identification.py",  # 221 s
-    "03_fit_to_a_test_rig.ipynb",  # 166 s
-    "test_identification_unsw.py",  # 124 s
-    "test_unsw.py",  # 110 s
-    "test_identification_multi.py",  # 100 s
-    "test_simulate.py",  # 88 s
-    "02_fault_types_and_sizes.ipynb",  # 87 s
-    "test_dataset.py",  # 87 s
-    "test_speed.py",  # 83 s
-    "test_readme_examples.py",  # 78 s
-    "test_sensor_modes.py",  # 72 s
-    "04_monte_carlo_dataset.ipynb",  # 68 s
-    "test_diagnostics.py",  # 68 s
-    "test_identification_channels.py",  # 60 s
-    "test_reference.py",  # 57 s
-    "01_paper_ball_fault.ipynb",  # 57 s
-    "test_sim2real.py",  # 37 s
-    "test_model.py",  # 35 s
-    "06_run_up.ipynb",  # 35 s
-    "05_sim_to_real.ipynb",  # 28 s
-    "test_unsw_linear.py",  # 22 s
-    "test_predict_cwru_faults.py",  # 21 s (alone, -n 0)
+    "test_identification.py",  # 152 s
+    "test_unsw.py",  # 106 s
+    "test_dataset.py",  # 82 s
+    "03_fit_to_a_test_rig.ipynb",  # 74 s
+    "test_simulate.py",  # 71 s
+    "test_speed.py",  # 66 s
+    "test_identification_multi.py",  # 64 s
+    "test_identification_unsw.py",  # 61 s
+    "02_fault_types_and_sizes.ipynb",  # 61 s
+    "test_sensor_modes.py",  # 59 s
+    "test_sim2real.py",  # 46 s
+    "04_monte_carlo_dataset.ipynb",  # 42 s
+    "test_readme_examples.py",  # 35 s
+    "01_paper_ball_fault.ipynb",  # 34 s
+    "test_diagnostics.py",  # 34 s
+    "test_reference.py",  # 33 s
+    "test_identification_channels.py",  # 32 s
+    "test_model.py",  # 31 s
+    "test_unsw_linear.py",  # 21 s
+    "05_sim_to_real.ipynb",  # 21 s
+    "06_run_up.ipynb",  # 21 s
+    "test_predict_cwru_faults.py",  # 15 s
 )
 
 
