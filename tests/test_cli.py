@@ -138,3 +138,23 @@ def test_readme_commands_and_ci():
     assert "pytest" in test_cmd
     ci = (REPO / ".ci" / "run").read_text().splitlines()
     assert test_cmd in ci  # CI runs the README's test command exactly as written
+
+
+def test_recommended_xla_flags_are_merged_and_version_gated(monkeypatch):
+    """The loop threshold and YNN entries are added to a user's XLA_FLAGS, a user's own
+    emitters setting is kept, and the emitters entry is offered only on the jaxlib
+    versions known to have the flag (XLA aborts on an unknown one)."""
+    from jaxgear import _xla
+
+    monkeypatch.setattr(_xla, "_jaxlib_version", lambda: (0, 10))
+    merged = _xla._merge("--xla_dump_to=/tmp/x --xla_cpu_use_fusion_emitters=true").split()
+    assert "--xla_dump_to=/tmp/x" in merged and "--xla_cpu_use_fusion_emitters=true" in merged
+    assert "--xla_cpu_use_fusion_emitters=false" not in merged
+    assert any("xla_cpu_small_while_loop_byte_threshold" in p for p in merged)
+    assert "--xla_cpu_use_fusion_emitters=false" in _xla._merge("").split()
+    for version, has_ynn, has_emitters in (((0, 7), False, False), ((0, 8), True, True),
+                                          ((0, 11), True, False)):  # fmt: skip
+        monkeypatch.setattr(_xla, "_jaxlib_version", lambda v=version: v)
+        flags = _xla.recommended_xla_flags().split()
+        assert (_xla._YNN_OFF in flags) == has_ynn
+        assert (_xla._EMITTERS_OFF in flags) == has_emitters
