@@ -1,6 +1,7 @@
 """Full-size identification runs: synthetic recovery and the fit to a real CWRU record.
 
     python benchmarks/fit.py synthetic --rig cwru [--method lm] [--params P,...]
+        [--truth-modes F:ZETA:GAIN,... [--mode-freq-spread 0.05]]
     python benchmarks/fit.py real [--out-dir docs]
 
 ``synthetic``: the "measured" signal is simulated from the rig's own parameters (with
@@ -19,7 +20,8 @@ parameters, at 12 kHz, and diagnoses them beside the measured 12 kHz records 105
 random factor in [0.7, 1.4] (no measurement noise: the CLI's default model has
 none); then ``jaxgear fit meas.npz --rig cwru --seed 3 --out ... --report ...`` runs
 with all its defaults (in this process) and the report is compared with the truth.
-``--fit-seed 3,4,5`` runs it once per fit seed and summarises (`default_seeds`).
+``--fit-seed 3,4,5`` runs it once per fit seed and summarises (`default_seeds`);
+``--record-seed 7,8,9`` once per "measured" record (its slip seed).
 
 ``methods``: the same kind of synthetic problem, smaller (``--params``, default the
 DE block and the level; ``--duration`` per seed), fitted by each of
@@ -162,7 +164,7 @@ def default(a):
     exc = idf.with_excitation(base, 0.45 * fs, a.force_psd)
     true_rig, true, factors = _truth(exc, paths + ["operating.force_psd"], a.seed)
     t0 = time.perf_counter()
-    sig = jg.simulate(true_rig, duration=a.measured_s, fs=fs, seed=7)
+    sig = jg.simulate(true_rig, duration=a.measured_s, fs=fs, seed=a.record_seed)
     sim_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         meas = pathlib.Path(tmp) / "meas.npz"
@@ -210,6 +212,7 @@ def default(a):
         "settings": {
             "measured_s": a.measured_s,
             "truth_seed": a.seed,
+            "record_seed": a.record_seed,
             "fit_seed": a.fit_seed,
             "factors": [round(float(f), 4) for f in factors],
             "force_psd_nominal": a.force_psd,
@@ -236,28 +239,35 @@ def default(a):
     }
 
 
-def default_seeds(a, seeds):
-    """``default`` once per fit seed (the same record, start and truth): how often one run
-    meets the target. With k identified parameters whose reported std is right, all k
-    fall within 2 std with probability 0.954^k (0.79 for k = 5), so one run can miss by
-    chance; the z-scores (error / reported std) of every identified parameter over the
-    runs tell a miscalibrated std (rms z >> 1) from an unlucky run."""
+def default_seeds(a, seeds, vary="fit"):
+    """``default`` once per fit seed (the same record, start and truth), or with
+    ``vary="record"`` once per slip seed of the "measured" record (the same truth, start
+    and fit seed: independent records): how often one run meets the target. With k
+    identified parameters whose reported std is right, all k fall within 2 std with
+    probability 0.954^k (0.79 for k = 5), so one run can miss by chance; the z-scores
+    (error / reported std) of every identified parameter over the runs tell a
+    miscalibrated std (rms z >> 1) from an unlucky run."""
     import copy
 
     if len(set(seeds)) != len(seeds):
-        raise SystemExit(f"--fit-seed lists a seed twice: {seeds}")
+        option = "--record-seed" if vary == "record" else "--fit-seed"
+        raise SystemExit(f"{option} lists a seed twice: {seeds}")
     runs = {}
     for s in seeds:
         b = copy.copy(a)
-        b.fit_seed = s
+        if vary == "record":
+            b.record_seed = s
+        else:
+            b.fit_seed = s
         runs[str(s)] = default(b)
     z = [r["error_in_std"] for run in runs.values() for r in run["params"].values()
          if r["status"] == "identified"]  # fmt: skip
     met = [run["targets"]["identified_within_2_std_and_tolerance"] for run in runs.values()]
     return {
-        "case": "issue 14 target 1 (jaxgear fit, all defaults, synthetic CWRU record) per fit seed",
+        "case": "issue 14 target 1 (jaxgear fit, all defaults, synthetic CWRU record) per "
+        + ("record seed" if vary == "record" else "fit seed"),
         "command": " ".join(sys.argv),
-        "fit_seeds": seeds,
+        ("record_seeds" if vary == "record" else "fit_seeds"): seeds,
         "summary": {
             "runs": len(runs),
             "all_targets_met": sum(all(run["targets"].values()) for run in runs.values()),
@@ -474,6 +484,12 @@ def main():
         default=0.05,
         help="synthetic: a mode frequency starts within this fraction of the truth",
     )
+    ap.add_argument(
+        "--record-seed",
+        default="7",
+        help="default: slip seed of the measured record (7); a list (7,8,9) runs one fit "
+        "per record (with the first --fit-seed)",
+    )
     ap.add_argument("--predict-s", type=float, default=2.0)
     ap.add_argument("--out-dir", default="docs")
     ap.add_argument("--dt", type=float, default=jg.DEFAULT_DT, help="integration step [s]")
@@ -485,8 +501,15 @@ def main():
     a.seed = (7 if a.case == "default" else 5) if a.seed is None else a.seed
     cases = {"synthetic": synthetic, "real": real, "default": default, "methods": methods}
     seeds = [int(v) for v in a.fit_seed.split(",")]
+    records = [int(v) for v in a.record_seed.split(",")]
+    if a.case == "default" and len(seeds) > 1 and len(records) > 1:
+        raise SystemExit("--fit-seed and --record-seed: vary one of them")
+    a.record_seed = records[0]
     if a.case == "default" and len(seeds) > 1:
         result = default_seeds(a, seeds)
+    elif a.case == "default" and len(records) > 1:
+        a.fit_seed = seeds[0]
+        result = default_seeds(a, records, vary="record")
     else:
         a.fit_seed = seeds[0]
         result = cases[a.case](a)

@@ -83,6 +83,7 @@ from ._sim.simulate import trajectory as trajectory
 from ._sim.simulate import vector_field as vector_field
 from ._sim.solver import RK4 as RK4
 from ._xla import recommended_xla_flags as recommended_xla_flags
+from ._xla import result_settings as result_settings
 from ._xla import use_recommended_xla_flags as use_recommended_xla_flags
 from ._xla import xla_flags_active as xla_flags_active
 from .dataset import BuildReport as BuildReport

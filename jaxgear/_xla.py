@@ -20,9 +20,10 @@ On jaxlib 0.8-0.10 a third flag, ``--xla_cpu_use_fusion_emitters=false``, compil
 with XLA's older loop emitters: our programs (many small elementwise ops in one loop)
 compile 15-20 % faster and run as fast (paired runs in fresh processes on 2 cores,
 medians: CWRU simulate 0.2 s with its compile 6.2 -> 5.2 s, a two-step CWRU fit 23.2 ->
-18.8 s; steady UNSW run 1.16 vs 1.17 s; results equal to 1e-14 relative). It is left out
-of later jaxlib versions, where it has not been checked: XLA aborts on a flag it does
-not know.
+18.8 s; steady UNSW run 1.16 vs 1.17 s; measured on jaxlib 0.10.2; results differ in
+the last bits, within 1e-13 of the peak). It is left out of later jaxlib versions,
+where it has not been checked: XLA aborts on a flag it does not know. A user's own
+``--xla_cpu_use_fusion_emitters=true`` in XLA_FLAGS is kept (the way to opt out).
 
 On a GPU the flags are harmless (they apply to the CPU backend only).
 """
@@ -95,6 +96,20 @@ def xla_flags_active() -> bool:
     return "xla_cpu_small_while_loop_byte_threshold" in os.environ.get("XLA_FLAGS", "")
 
 
+def result_settings() -> str:
+    """The XLA settings of this process that can change a simulation's last bits, as
+    XLA_FLAGS states them: the loop threshold (on/off) and the fusion emitters (the
+    value given, or ``default``). A dataset store records them so that ``--resume``
+    does not mix two settings in one store."""
+    emitters = "default"
+    for p in os.environ.get("XLA_FLAGS", "").split():
+        name, _, value = p.partition("=")
+        if name == _EMITTERS_OFF.split("=", 1)[0]:
+            emitters = value or "true"
+    threshold = "on" if xla_flags_active() else "off"
+    return f"loop_threshold={threshold} fusion_emitters={emitters}"
+
+
 def _backend_started() -> bool:
     try:
         from jax._src import xla_bridge
@@ -107,16 +122,18 @@ def _backend_started() -> bool:
 def use_recommended_xla_flags() -> bool:
     """Add `recommended_xla_flags` to ``XLA_FLAGS`` if JAX has not started its backend.
 
-    Call it before JAX's first computation (``import jax`` is fine). Does nothing if
-    ``JAXGEAR_XLA_FLAGS=0``. Returns whether the setting is in force; warns if the
-    backend had already started without it (the flags then take effect only in a
-    new process).
+    Call it before JAX's first computation (``import jax`` is fine). Entries the user
+    set (e.g. ``--xla_cpu_use_fusion_emitters=true``, the newer emitters) are kept;
+    missing ones are added, also to an XLA_FLAGS exported from an older
+    `recommended_xla_flags`. Does nothing if ``JAXGEAR_XLA_FLAGS=0``. Returns whether
+    the loop setting is in force; warns if the backend had already started without it
+    (the flags then take effect only in a new process).
     """
     if os.environ.get(ENV_OPT_OUT, "1") == "0":
         return xla_flags_active()
-    if xla_flags_active():
-        return True
     if _backend_started():
+        if xla_flags_active():
+            return True
         warnings.warn(
             "JAX's backend is already running without jaxgear's loop setting; simulations "
             "run about 10x slower on the CPU. Call jaxgear.use_recommended_xla_flags() "

@@ -151,7 +151,10 @@ def test_recommended_xla_flags_are_merged_and_version_gated(monkeypatch):
     assert "--xla_dump_to=/tmp/x" in merged and "--xla_cpu_use_fusion_emitters=true" in merged
     assert "--xla_cpu_use_fusion_emitters=false" not in merged
     assert any("xla_cpu_small_while_loop_byte_threshold" in p for p in merged)
+    assert _xla._YNN_OFF in merged  # not set by the user: added
     assert "--xla_cpu_use_fusion_emitters=false" in _xla._merge("").split()
+    bare = _xla._merge("--xla_cpu_use_fusion_emitters").split()  # XLA reads it as true
+    assert "--xla_cpu_use_fusion_emitters" in bare and _xla._EMITTERS_OFF not in bare
     for version, has_ynn, has_emitters in (((0, 7), False, False), ((0, 8), True, True),
                                           ((0, 11), True, False)):  # fmt: skip
         monkeypatch.setattr(_xla, "_jaxlib_version", lambda v=version: v)

@@ -4,9 +4,10 @@
 One 64-sample CWRU spec (4 fault kinds x 4 sizes x 4 slip seeds, random speed, 10 ms
 signals) is built once in this process. Three subprocesses build the same spec: a CLI
 run killed with SIGKILL once its first chunk is done, a ``--workers 2`` run, and a run
-on 2 host devices. They start after the in-process build, so that they load its
-program from the run's persistent compilation cache instead of compiling it again, all
-at once, on the suite's 2 cores. Stores are compared by SHA-256 of every array and by
+on 2 host devices. They start after the in-process build, so that the killed and the
+``--workers 2`` runs load its program from the run's persistent compilation cache
+instead of compiling it at the same time on the suite's 2 cores (the 2-device run
+compiles its own, partitioned program). Stores are compared by SHA-256 of every array and by
 their attributes.
 """
 
@@ -284,6 +285,20 @@ def test_kill9_then_resume_is_identical(runs, capsys):
     assert _checksums(killed) == _checksums(runs["ref"])
     assert _attrs(killed) == _attrs(runs["ref"])
     assert not list(killed.rglob("*.partial"))
+
+
+def test_resume_refuses_other_xla_settings(runs, tmp_path, monkeypatch):
+    """A store records the XLA settings that change last bits (`result_settings`);
+    --resume under other ones is refused before anything is computed."""
+    import shutil
+
+    copy = tmp_path / "copy.zarr"
+    shutil.copytree(runs["ref"], copy)
+    assert _attrs(copy)["xla_settings"] == jg.result_settings()
+    flags = os.environ.get("XLA_FLAGS", "").replace("--xla_cpu_use_fusion_emitters=false", "")
+    monkeypatch.setenv("XLA_FLAGS", flags + " --xla_cpu_use_fusion_emitters=true")
+    with pytest.raises(jg.ParameterError, match="xla_settings .* would not be bit-identical"):
+        D.build_dataset(SPEC, copy, resume=True, progress=False)
 
 
 def test_workers_2_store_is_identical(runs):

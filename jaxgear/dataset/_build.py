@@ -17,6 +17,7 @@ import jax
 import numpy as np
 
 from .._errors import ParameterError
+from .._xla import result_settings
 from ._deps import require
 from ._program import _program
 from ._spec import DatasetSpec, _as_spec, _version
@@ -63,8 +64,12 @@ def _check_resume(path: str, spec: DatasetSpec, chunk: int | None) -> int:
         raise ParameterError(
             f"--resume: {path} has chunks of {attrs['chunk']}, not --chunk {chunk}"
         )
-    for key, now in (("jaxgear_version", _version()), ("jax_version", jax.__version__)):
-        if attrs[key] != now:
+    for key, now in (
+        ("jaxgear_version", _version()),
+        ("jax_version", jax.__version__),
+        ("xla_settings", result_settings()),  # XLA_FLAGS entries that change last bits
+    ):
+        if attrs.get(key, "not recorded") != now:
             raise ParameterError(
                 f"--resume: {path} was built with {key} {attrs[key]}, this is {now}; "
                 "its samples would not be bit-identical"

@@ -18,6 +18,7 @@ from .._errors import ParameterError
 from .._model.rig import sensor_block
 from .._params import UNITS, get_path
 from .._physics.faults import KINDS
+from .._xla import result_settings
 from ._deps import require
 from ._program import _Program, _program
 from ._spec import _LABEL_CHUNK, FORMAT, KIND_NAMES, DatasetSpec, _parse_cached, _version
@@ -53,6 +54,7 @@ def _create_store(path: str, spec: DatasetSpec, chunk: int) -> None:
         "spec_canonical": spec.canonical,
         "jaxgear_version": _version(),
         "jax_version": jax.__version__,
+        "xla_settings": result_settings(),
         "rig": spec.rig,
         "sensor": lay.base.sensor,
         "sensor_block": sensor_block(lay.base),
