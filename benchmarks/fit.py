@@ -171,6 +171,10 @@ def default(a):
         np.savez(meas, accel=sig.accel, fs=np.float64(fs))
         rep_path = pathlib.Path(tmp) / "rep.json"
         argv = ["fit", str(meas), "--rig", "cwru", "--seed", str(a.fit_seed), "--quiet"]
+        if a.start_at_truth:  # the fit starts at the truth: where is its objective's optimum?
+            truth_file = pathlib.Path(tmp) / "truth.toml"
+            truth_file.write_text(jg.to_toml(true_rig))
+            argv += ["--config", str(truth_file)]
         argv += ["--out", str(pathlib.Path(tmp) / "fitted.toml"), "--report", str(rep_path)]
         argv += a.cli_args.split() if a.cli_args else []
         t0 = time.perf_counter()
@@ -186,7 +190,7 @@ def default(a):
         err = r["fitted"] / t - 1
         row = {
             "kind": r["kind"],
-            "truth_over_nominal": round(float(t / r["initial"]), 4) if p in paths else None,
+            "start_over_truth": round(float(r["initial"] / t), 4),
             "fitted_over_truth": round(float(r["fitted"] / t), 5),
             "rel_error": float(err),
             "rel_std": r["rel_std"],
@@ -201,8 +205,9 @@ def default(a):
             row["within_tolerance"] = bool(abs(err) < tol[r["kind"]])
             ok = ok and row["within_2_std"] and row["within_tolerance"]
         rows[p] = row
-    ok = ok and rc == 0 and bool(rows)  # a fit that failed meets no target
     ident = {p for p, r in rows.items() if r["status"] == "identified"}
+    # a fit that failed, or identified nothing (e.g. did not converge), meets no target
+    ok = ok and rc == 0 and bool(ident)
     need = {"blocks.de.res_k", "blocks.de.res_c", "blocks.de.ped_ky"}
     return {
         "case": "issue 14 target 1: jaxgear fit with all defaults, synthetic CWRU record",
@@ -213,6 +218,7 @@ def default(a):
             "measured_s": a.measured_s,
             "truth_seed": a.seed,
             "record_seed": a.record_seed,
+            "start": "truth" if a.start_at_truth else "nominal",
             "fit_seed": a.fit_seed,
             "factors": [round(float(f), 4) for f in factors],
             "force_psd_nominal": a.force_psd,
@@ -489,6 +495,12 @@ def main():
         default="7",
         help="default: slip seed of the measured record (7); a list (7,8,9) runs one fit "
         "per record (with the first --fit-seed)",
+    )
+    ap.add_argument(
+        "--start-at-truth",
+        action="store_true",
+        help="default: start the fit at the truth (--config): tells an optimiser that stops "
+        "short from an objective whose optimum is elsewhere",
     )
     ap.add_argument("--predict-s", type=float, default=2.0)
     ap.add_argument("--out-dir", default="docs")
