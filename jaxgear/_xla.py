@@ -18,11 +18,12 @@ the ``jaxgear`` command, the tests, the benchmarks and the notebooks call
 
 On jaxlib 0.8-0.10 a third flag, ``--xla_cpu_use_fusion_emitters=false``, compiles
 with XLA's older loop emitters: our programs (many small elementwise ops in one loop)
-compile 15-20 % faster and run as fast (paired runs in fresh processes on 2 cores,
-medians: CWRU simulate 0.2 s with its compile 6.2 -> 5.2 s, a two-step CWRU fit 23.2 ->
-18.8 s; steady UNSW run 1.16 vs 1.17 s; measured on jaxlib 0.10.2; results differ in
-the last bits, within 1e-13 of the peak). It is left out of later jaxlib versions,
-where it has not been checked: XLA aborts on a flag it does not know. A user's own
+compile 15-20 % faster and run as fast (jaxlib 0.10.2, fresh processes on 2 cores,
+alternating, medians of 3: CWRU simulate 0.2 s with its compile 6.2 -> 5.2 s, a
+two-step CWRU fit 23.2 -> 18.8 s; steady UNSW runs 1.17 / 1.15 vs 1.17 / 1.82 s, the
+last an outlier; docs/perf.md, stop 27). Results differ in the last bits, within 1e-13
+of the peak. It is left out of later jaxlib versions, where it has not been checked:
+XLA aborts on a flag it does not know. A user's own
 ``--xla_cpu_use_fusion_emitters=true`` in XLA_FLAGS is kept (the way to opt out).
 
 On a GPU the flags are harmless (they apply to the CPU backend only).
