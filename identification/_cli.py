@@ -85,7 +85,13 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--lr", type=float, default=0.05, help="Adam learning rate, log units (0.05)")
     p.add_argument("--duration", type=float, default=0.1, help="simulated s per seed (0.1)")
-    p.add_argument("--seeds", type=int, default=4, help="slip seeds averaged per step (4)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=20,
+        help="slip seeds averaged per step (20: with 4 the fit's optimum is biased by "
+        "about 3 std; README, issue 14)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the slip draws (0)")
     p.add_argument("--free-gain", action="store_true", help="fit the PSD shape, not its level")
     p.add_argument(

@@ -178,7 +178,11 @@ def fit(
             L-BFGS and Adam).
         duration: simulated duration per seed and step [s] (several records: one
             value for all, or one per record).
-        seeds: slip seeds simulated and averaged (as spectra) per step.
+        seeds: slip seeds simulated and averaged (as spectra) per step. Few seeds bias
+            the optimum: on a synthetic CWRU record (1 s at 48 kHz, 0.1 s per seed) 4
+            seeds put the DE resonator's damping 4-10 % low on all of 6 records (about
+            3 reported std), 20 seeds within -3.7..+2.1 % (`jaxgear fit`'s default is
+            20; README, "Why the default fit missed the 2-std test with 4 seeds").
         seed: seed of the slip draws (and of the restarts' starts).
         learning_rate: Adam's rate in log units (0.05 = 5 % per step at most,
             roughly) or an optax schedule (step -> rate).
