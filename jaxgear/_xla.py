@@ -36,7 +36,8 @@ import warnings
 
 _THRESHOLD = "xla_cpu_small_while_loop_byte_threshold=1000000000"
 _YNN_OFF = "--xla_cpu_experimental_ynn_fusion_type="
-_EMITTERS_OFF = "--xla_cpu_use_fusion_emitters=false"
+_EMITTERS = "--xla_cpu_use_fusion_emitters"
+_EMITTERS_OFF = f"{_EMITTERS}=false"
 #: jaxlib versions (major, minor) known to have the emitters flag (module docstring).
 _EMITTERS_FLAG_VERSIONS = ((0, 8), (0, 10))
 #: Environment variable that, set to 0, keeps `use_recommended_xla_flags` from acting.
@@ -105,7 +106,7 @@ def result_settings() -> str:
     emitters = "default"
     for p in os.environ.get("XLA_FLAGS", "").split():
         name, _, value = p.partition("=")
-        if name == _EMITTERS_OFF.split("=", 1)[0]:
+        if name == _EMITTERS:
             emitters = value or "true"
     threshold = "on" if xla_flags_active() else "off"
     return f"loop_threshold={threshold} fusion_emitters={emitters}"

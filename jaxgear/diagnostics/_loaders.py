@@ -140,7 +140,8 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
     record = record_of(var)
     if len(hit) > 1:
         notes.append(f"the file holds {', '.join(hit)}: read {var}")
-    rpm_key = next((k for k in keys if k == f"X{var[1:].split('_')[0]}RPM"), None)
+    own_rpm = f"X{var[1:].split('_')[0]}RPM"
+    rpm_key = own_rpm if own_rpm in keys else None
     if rpm_key is None:
         rpm_key = next((k for k in keys if k.endswith("RPM")), None)
         if rpm_key is not None:
