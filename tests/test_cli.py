@@ -161,3 +161,20 @@ def test_recommended_xla_flags_are_merged_and_version_gated(monkeypatch):
         flags = _xla.recommended_xla_flags().split()
         assert (_xla._YNN_OFF in flags) == has_ynn
         assert (_xla._EMITTERS_OFF in flags) == has_emitters
+
+
+def test_main_called_from_python_leaves_jax_config_alone(tmp_path, monkeypatch, capsys):
+    """`jaxgear.cli.main` in this process does not set JAX's compilation cache; the
+    ``jaxgear`` command (`console_main`, a process of its own) does."""
+    import jax
+
+    from jaxgear import cli
+
+    monkeypatch.setenv("JAXGEAR_CACHE_DIR", str(tmp_path / "cli-cache"))
+    before = (jax.config.jax_compilation_cache_dir,
+              jax.config.jax_persistent_cache_min_compile_time_secs)  # fmt: skip
+    assert cli.main(["params", "--rig", "cwru"]) == 0
+    assert (jax.config.jax_compilation_cache_dir,
+            jax.config.jax_persistent_cache_min_compile_time_secs) == before  # fmt: skip
+    assert not (tmp_path / "cli-cache").exists()
+    capsys.readouterr()

@@ -1,5 +1,5 @@
 import sys
 
-from ._main import main
+from . import console_main
 
-sys.exit(main())
+sys.exit(console_main())

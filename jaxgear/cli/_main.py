@@ -59,6 +59,9 @@ def _enable_compilation_cache(jax) -> str | None:
 
 
 def main(argv=None) -> int:
+    """Run one command (``argv`` as on the command line) in this process; returns the
+    exit status. Called from Python it leaves JAX's global configuration as it is: the
+    persistent compilation cache is the ``jaxgear`` command's (`console_main`)."""
     args = _parser().parse_args(argv)
     from .._xla import use_recommended_xla_flags
 
@@ -67,7 +70,6 @@ def main(argv=None) -> int:
 
     from .._errors import JaxgearError
 
-    _enable_compilation_cache(jax)
     try:
         with jax.enable_x64(True):
             args.handler(args)
@@ -77,5 +79,15 @@ def main(argv=None) -> int:
     return 0
 
 
+def console_main() -> int:
+    """The ``jaxgear`` command (and ``python -m jaxgear.cli``): a process of its own, so
+    it sets JAX's persistent compilation cache (`_enable_compilation_cache`), then runs
+    `main`."""
+    import jax
+
+    _enable_compilation_cache(jax)
+    return main()
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())
