@@ -30,8 +30,9 @@ end to end, so the objective is the sum of their losses; record k > 0 draws its 
 from the fixed keys folded with k. `ParamSpace.records` says which parameters each
 record shares (a fault's slot width only the fault records').
 
-At a converged point, the Laplace (Gauss-Newton) covariance of the parameters and
-an identifiability report come from the Jacobian of the residuals; at any other
+At a converged point, the covariance of the parameters (Gauss-Newton, as a sandwich
+over the correlated Welch bins: `_result._covariance`) and an identifiability report
+come from the Jacobian of the residuals; at any other
 point every status is 'not converged'. ``restarts`` refits from further perturbed
 starts and keeps 'identified' only where they all agree within the reported std.
 """
@@ -209,7 +210,7 @@ def fit(
             ``checkpoint_every`` steps (lm, lbfgs, adam); with ``resume``, a fit
             starts from it.
         progress: show a progress bar (stderr).
-        covariance: compute the Laplace covariance at the end (one Jacobian); without
+        covariance: compute the covariance at the end (one Jacobian); without
             it ``std`` is NaN and ``status`` 'not computed'.
         callback: called as callback(step, loss, values) after each step.
 
@@ -324,7 +325,9 @@ def fit(
         else:
             r, jac, _ = _residuals_and_jacobian(problem, theta, fixed)
             r, jac = np.asarray(r), np.asarray(jac)
-        rel_std, lam_f, vec = _covariance(r, jac, problem.n_residuals, prior_std)
+        rel_std, lam_f, vec = _covariance(
+            r, jac, problem.n_residuals, prior_std, problem.residual_runs
+        )
         final = r[: problem.n_residuals]
         final_loss = float(final @ final)
         main["objective"] = float(r @ r)

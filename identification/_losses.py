@@ -61,7 +61,15 @@ class SpectralTarget:
 
     @property
     def n_residuals(self) -> int:
-        return sum(int(m.sum()) for m in self.masks) + len(self.ses_lines)
+        return sum(n for n, _ in self.residual_runs)
+
+    @property
+    def residual_runs(self) -> tuple[tuple[int, bool], ...]:
+        """The layout of `residuals`: (length, is_psd) per run, one run of adjacent
+        Welch bins per resolution (the band is an interval), then the SES lines."""
+        runs = tuple((int(m.sum()), True) for m in self.masks)
+        lines = self.ses_lines and self.ses_weight > 0  # `residuals` holds them then
+        return runs + (((len(self.ses_lines), False),) if lines else ())
 
 
 def _psd_db(x, fs, nperseg):

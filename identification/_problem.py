@@ -45,6 +45,12 @@ class _Problem(eqx.Module):
         """Spectral residuals of all records (the prior's come after them)."""
         return sum(t.n_residuals for rec in self.targets for t in rec)
 
+    @property
+    def residual_runs(self) -> tuple[tuple[int, bool], ...]:
+        """(length, is_psd) of each run of the spectral residuals, in order
+        (`SpectralTarget.residual_runs`): the covariance's bin correlation."""
+        return tuple(run for rec in self.targets for t in rec for run in t.residual_runs)
+
     def signals(self, theta, keys, adjoint=None, record: int = 0):
         """Sensor signals of one record, shape (slip keys, samples, channels). Record
         k > 0 folds k into the keys: its slips are independent of record 0's."""

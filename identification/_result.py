@@ -190,25 +190,69 @@ class FitResult:
         }
 
 
-def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float):
-    """Laplace covariance of theta (log values): the spectral part of the residuals
-    (the first m) and their Jacobian give the data's Fisher matrix, with the noise
-    variance estimated from the residuals; the prior adds 1 / prior_std^2.
+#: Correlation of Welch PSD estimates one and two bins apart, periodic Hann window:
+#: |sum w^2 e^(-2 pi i k n / N)|^2 / (sum w^2)^2 = (2/3)^2 and (1/6)^2, nothing further
+#: (w^2 holds only the first two harmonics of the segment). The log of a many-segment
+#: average keeps it (first order). Their sum over all lags, 1 + 2 (4/9 + 1/36) = 35/18,
+#: is the variance factor of a sum over a run of bins that a smooth Jacobian sees.
+HANN_BIN_CORRELATION = (4.0 / 9.0, 1.0 / 36.0)
 
-    Returns (posterior std of each theta, eigenvalues and eigenvectors of the data's
-    Fisher matrix).
+
+def _meat(jd: np.ndarray, runs) -> np.ndarray:
+    """J^T R J: R the residuals' correlation, `HANN_BIN_CORRELATION` within each run
+    of Welch bins (``runs``: (length, is_psd) in order), none across runs or among
+    SES lines."""
+    out = jd.T @ jd
+    start = 0
+    for length, is_psd in runs:
+        j = jd[start : start + length]
+        start += length
+        if not is_psd:
+            continue
+        for lag, rho in enumerate(HANN_BIN_CORRELATION, start=1):
+            if length > lag:
+                cross = j[:-lag].T @ j[lag:]
+                out += rho * (cross + cross.T)
+    if start != jd.shape[0]:
+        raise ValueError(f"residual runs cover {start} rows, the Jacobian has {jd.shape[0]}")
+    return out
+
+
+def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float, runs=None):
+    """Covariance of theta (log values) at the fit, as a sandwich: the fit minimises
+    the plain sum of squares, while neighbouring Welch bins are correlated
+    (`HANN_BIN_CORRELATION`), so with A = J^T J / s^2 (the Gauss-Newton information)
+    and B = J^T R J / s^2 the estimator's covariance is A^-1 B A^-1 (for R = I the
+    Laplace A^-1). s^2 is the residuals' variance per bin, from the spectral part of
+    the residuals (the first m) at the fit; the prior adds 1 / prior_std^2 to A and B
+    alike (a pseudo-observation of its own). ``runs``: the residuals' layout,
+    (length, is_psd) per run of Welch bins or of SES lines (`_Problem.residual_runs`;
+    default one run of m bins).
+
+    Returns (std of each theta, eigenvalues and eigenvectors of the data's effective
+    Fisher matrix A B^-1 A, whose inverse is the data-only covariance).
     """
     rd, jd = r[:m], jac[:m]
     n = jd.shape[1]
-    s2 = HANN_ENBW * float(rd @ rd) / max(m - n, 1)
-    fisher = jd.T @ jd / s2
-    lam, vec = np.linalg.eigh(fisher)
+    runs = ((m, True),) if runs is None else tuple(runs)
+    s2 = float(rd @ rd) / max(m - n, 1)
+    a = jd.T @ jd / s2
+    b = _meat(jd, runs) / s2
     if math.isfinite(prior_std):
-        std = np.sqrt(np.diag(np.linalg.inv(fisher + np.eye(n) / prior_std**2)))
-    else:
-        floor = 1e-12 * max(float(lam.max()), 1e-300)
-        flat = lam <= floor  # directions the data do not constrain at all
-        var = (vec[:, ~flat] ** 2 / lam[~flat]).sum(axis=1)
-        var[(np.abs(vec[:, flat]) > 1e-6).any(axis=1)] = np.inf
-        std = np.sqrt(var)
-    return std, lam, vec
+        h_inv = np.linalg.inv(a + np.eye(n) / prior_std**2)
+        cov = h_inv @ (b + np.eye(n) / prior_std**2) @ h_inv
+        std = np.sqrt(np.diag(cov))
+    lam_a, vec_a = np.linalg.eigh(a)
+    floor = 1e-12 * max(float(lam_a.max()), 1e-300)
+    keep = lam_a > floor  # directions the data constrain at all
+    a_pinv = (vec_a[:, keep] / lam_a[keep]) @ vec_a[:, keep].T
+    cov_data = a_pinv @ b @ a_pinv  # A^+ B A^+ on the constrained subspace
+    lam_c, vec = np.linalg.eigh(cov_data)
+    c_floor = 1e-300 + 1e-15 * max(float(lam_c.max()), 0.0)
+    lam = np.where(lam_c > c_floor, 1.0 / np.maximum(lam_c, 1e-300), 0.0)
+    if not math.isfinite(prior_std):
+        std = np.sqrt(np.diag(cov_data))
+        flat = (np.abs(vec_a[:, ~keep]) > 1e-6).any(axis=1)
+        std[flat] = np.inf
+    order = np.argsort(lam)
+    return std, lam[order], vec[:, order]

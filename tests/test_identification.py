@@ -85,6 +85,40 @@ def test_losses_zero_for_identical_spectra_and_free_gain_ignores_level():
     assert float(idf.loss(10.0 * x[0], t)) == pytest.approx(400.0, rel=1e-9)  # 20 dB
 
 
+def test_covariance_matches_the_scatter_of_a_least_squares_fit_to_welch_bins():
+    """The sandwich over correlated Welch bins, on an oracle with no simulator: 300
+    records of white noise, the log of their Welch PSD (scipy, Hann, 50 % overlap)
+    fitted by least squares on four fixed shapes (a level, a slope, a ripple and a
+    3-bin-wide peak). The std `_covariance` reports from each record's residuals is
+    the scatter of the fitted coefficients within 10 % (measured: 0.98-1.01); counting
+    the bins as independent, or as 1/1.5 independent, gives 0.70-0.74 and 0.86-0.90."""
+    import math
+
+    import scipy.signal
+
+    from identification._result import _covariance
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(300, 17 * 128))
+    _, p = scipy.signal.welch(x, 1.0, nperseg=256, noverlap=128)
+    db = 10 * np.log10(p[:, 5:120])
+    m = db.shape[1]
+    u = np.linspace(-1, 1, m)
+    jac = np.stack([np.ones(m), u, np.cos(3 * u), np.exp(-(((u - 0.3) / 0.05) ** 2))], 1)
+    jac /= np.sqrt(m)
+    r = (db - db.mean(axis=0)) / np.sqrt(m)
+    coef = np.linalg.lstsq(jac, r.T, rcond=None)[0].T
+    res = r - coef @ jac.T
+    reported = np.mean([_covariance(res[i], jac, m, math.inf)[0] for i in range(len(r))], 0)
+    ratio = reported / coef.std(axis=0, ddof=1)
+    assert np.all((ratio > 0.9) & (ratio < 1.1)), ratio
+    # one run of bins by default; a layout that does not cover the residuals is refused
+    one = _covariance(res[0], jac, m, math.inf)[0]
+    assert np.array_equal(_covariance(res[0], jac, m, math.inf, ((m, True),))[0], one)
+    with pytest.raises(ValueError, match="cover"):
+        _covariance(res[0], jac, m, math.inf, ((m - 1, True),))
+
+
 # --- CWRU: one problem, compiled once, serves the gradient, LM and Adam tests ------
 
 
@@ -144,8 +178,10 @@ def test_laplace_std_matches_the_scatter_of_the_optimum(cwru_case):
     ``-(J^T J)^-1 J^T r`` is the fitted optimum's error to first order (full LM fits
     of a CWRU case land within a tenth of a std of it from starts on either side:
     issue 14's note). Over N_SETS pairs its mean must be within 3 standard errors of
-    zero (no bias) and the Laplace std that `fit` reports within [0.6, 1.6] of the
-    spread (measured: 0.80 for res_c, 0.91-1.06 for the others; bias 0.02-0.45 std).
+    zero (no bias) and the std that `fit` reports (the sandwich over correlated Welch
+    bins) within [0.6, 1.6] of the spread. Measured with 40 sets instead of 12: 0.86
+    (res_c) to 0.96, where the earlier Laplace form (bins counted 1/1.5 independent)
+    gave 0.76-0.85; the residuals' correlation one bin apart 0.42 (Hann: 4/9).
     Reuses the module's compiled Jacobian program (the gradient test's)."""
     from identification._result import _covariance
 
