@@ -7,7 +7,7 @@
 ``synthetic``: the "measured" signal is simulated from the rig's own parameters (with
 the broadband excitation on) with other slip and noise seeds; the fit starts from
 every trained parameter multiplied by a random factor in [0.5, 2] and reports, per
-parameter, the fitted / true ratio, the Laplace std and the identifiability status.
+parameter, the fitted / true ratio, the reported std and the identifiability status.
 
 ``real``: fits the CWRU rig to the healthy 48 kHz record normal_0_97 (DE), then
 simulates 0.007 in inner and outer faults at the records' speed with the fitted

@@ -3,7 +3,7 @@
 target = make_target(measured, fs, band=(500, 20000))
 space = param_space(rig, ["blocks.de.res_k", "blocks.de.res_c"])
 result = fit(rig, target, space=space, method="lm")
-result.report()           # fitted values, Laplace std, identifiability
+result.report()           # fitted values, std (Gauss-Newton sandwich), identifiability
 
 Several records sharing the structure (a healthy one and one of a known fault), the
 fault's slot width fitted too::
@@ -41,6 +41,8 @@ from ._modefit import ModeFit as ModeFit
 from ._modefit import fit_modes as fit_modes
 from ._modes import add_modes as add_modes
 from ._plot import plot_fit as plot_fit
+from ._result import IDENTIFIED_STD as IDENTIFIED_STD
 from ._result import FitResult as FitResult
+from ._result import identified_below as identified_below
 from ._space import ParamSpace as ParamSpace
 from ._space import param_space as param_space

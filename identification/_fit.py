@@ -62,7 +62,13 @@ from jaxgear import (
 from ._loop import _run
 from ._losses import SpectralTarget
 from ._problem import _keys, _loss, _prior_part, _Problem, _residuals_and_jacobian
-from ._result import AGREE_STD, IDENTIFIED_STD, UNCONSTRAINED_STD, FitResult, _covariance
+from ._result import (
+    AGREE_STD,
+    UNCONSTRAINED_STD,
+    FitResult,
+    _covariance,
+    identified_below,
+)
 from ._space import ParamSpace, split_record
 
 #: Fit methods; the first is the default (measured fastest to a converged answer,
@@ -335,12 +341,13 @@ def fit(
             loose = min(UNCONSTRAINED_STD, 0.5 * prior_std)  # the data halve the prior's std?
             status = []
             for i, s in enumerate(rel_std):
-                if s < IDENTIFIED_STD:
+                below = identified_below(space.paths[i])
+                if s < below:
                     status.append("identified")
-                    reasons[i] = f"std {100 * s:.3g} % < {100 * IDENTIFIED_STD:g} %"
+                    reasons[i] = f"std {100 * s:.3g} % < {100 * below:g} %"
                 elif s < loose:
                     status.append("weak")
-                    reasons[i] = f"std {100 * s:.3g} % >= {100 * IDENTIFIED_STD:g} %"
+                    reasons[i] = f"std {100 * s:.3g} % >= {100 * below:g} %"
                 else:
                     status.append("unconstrained")
                     reasons[i] = (

@@ -1,4 +1,5 @@
-"""The result of a fit: fitted rig and values, Laplace covariance, identifiability.
+"""The result of a fit: fitted rig and values, their covariance (Gauss-Newton, a sandwich
+over correlated Welch bins), identifiability.
 """
 
 from __future__ import annotations
@@ -14,8 +15,18 @@ from jaxgear import (
 
 from ._space import kind_of
 
-#: Relative standard deviation below which a parameter counts as identified.
-IDENTIFIED_STD = 0.05
+#: Relative standard deviation below which a parameter counts as identified, by kind
+#: (`kind_of`): half the precision issue 14 asks of each kind (3 % for a stiffness, 10 %
+#: for a damping or another value, 30 % for a fault size), so that an identified value's
+#: 2-std interval lies within it. A single 5 % let a stiffness of 4.7 % std count as
+#: identified while 8 % off (a synthetic CWRU fit's fan-end pedestal: issue 14's note).
+IDENTIFIED_STD = {"stiffness": 0.015, "damping": 0.05, "size": 0.15, "other": 0.05}
+
+
+def identified_below(path: str) -> float:
+    """The relative std under which the parameter at ``path`` counts as identified
+    (`IDENTIFIED_STD` of its kind)."""
+    return IDENTIFIED_STD[kind_of(path)]
 
 
 #: ... and above which (or above half the prior's std) the data do not constrain it.
@@ -39,7 +50,7 @@ class FitResult:
         rig: the rig with the fitted values set.
         paths: trained parameters.
         initial, fitted: values [SI] at the start and at the end.
-        std: Laplace standard deviations [SI] (inf where the data do not constrain).
+        std: standard deviations (`_covariance`) [SI] (inf where the data do not constrain).
         rel_std: the same relative to the fitted value (std of log value).
         status: per parameter 'identified', 'weak', 'unconstrained' (converged fits
             only), 'not converged' or 'not computed' (``covariance=False``).
@@ -146,7 +157,7 @@ class FitResult:
                 "eigenvectors": {
                     p: [num(v) for v in self.eigenvectors[i]] for i, p in enumerate(self.paths)
                 },
-                "identified_below_rel_std": IDENTIFIED_STD,
+                "identified_below_rel_std": dict(IDENTIFIED_STD),
                 "unconstrained_above_rel_std": UNCONSTRAINED_STD,
                 "restarts_agree_within_std": AGREE_STD,
             },

@@ -398,7 +398,7 @@ def test_restarts_with_fresh_seeds_apply_the_agreement_rule(small_case):
     for i, s in enumerate(res.status):
         if s == "identified":
             assert res.spread[i] <= _fit.AGREE_STD * res.rel_std[i]
-        elif res.rel_std[i] < _fit.IDENTIFIED_STD:
+        elif res.rel_std[i] < _fit.identified_below(res.paths[i]):
             assert "other start and slip seeds" in res.status_reason[i]
 
 
