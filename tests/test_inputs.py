@@ -99,6 +99,19 @@ def test_a_table_with_a_time_column_reads_the_signal(tmp_path):
     np.testing.assert_array_equal(load(tmp_path / "one.npy", fs=12000.0).signal, x)
 
 
+def test_an_npz_array_of_several_signals_is_refused_not_concatenated(tmp_path):
+    """An .npz array holding several channels (rows or columns) is refused with its
+    shape (ravelling it would interleave or chain the channels into one long record);
+    one column, as CWRU stores signals, reads as the signal."""
+    x = np.random.default_rng(1).standard_normal((3, 4000))
+    for name, arr in (("rows.npz", x), ("cols.npz", x.T)):
+        np.savez(tmp_path / name, accel=arr, fs=np.float64(12000.0))
+        with pytest.raises(jg.ParameterError, match=r"shape \(.*\).*--channel"):
+            load(tmp_path / name)
+    np.savez(tmp_path / "one.npz", accel=x[0][:, None], fs=np.float64(12000.0))
+    np.testing.assert_array_equal(load(tmp_path / "one.npz").signal, x[0])
+
+
 def test_outputs_never_overwrite_the_input_and_bad_geometry_is_named(data_dir, tmp_path, capsys):
     src = data_dir / "cwru/12k_Drive_End_IR007_0_105.mat"
     path = tmp_path / "v.mat"

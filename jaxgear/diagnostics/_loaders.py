@@ -70,8 +70,16 @@ class Recording:
         return self.signal * UNITS_TO_SI[self.unit]
 
 
-def _finite(x: np.ndarray, what: str) -> np.ndarray:
-    x = np.asarray(x, dtype=float).ravel()
+def _finite(x: np.ndarray, what: str, hint: str = "") -> np.ndarray:
+    """One signal as a 1-D float array: a 1-D array, or one row or column of a 2-D one
+    (CWRU stores (N, 1)); several signals in one array are refused, not concatenated."""
+    x = np.asarray(x, dtype=float)
+    if sum(d > 1 for d in x.shape) > 1:
+        raise ParameterError(
+            f"{what}: expected one signal (a 1-D array or a single column), got an array "
+            f"of shape {x.shape}{hint}"
+        )
+    x = x.ravel()
     if x.size < 16:
         raise ParameterError(f"{what}: expected a signal of at least 16 samples, got {x.size}")
     if not np.all(np.isfinite(x)):
@@ -276,7 +284,8 @@ def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
         meta = meta if isinstance(meta, dict) else {}
         shaft = meta.get("fault_frequencies_hz", {}).get("shaft")
         meta = {"format": "npz", **meta, "stated_fs": stated, "fs_source": "array 'fs'"}
-        return Recording(_finite(z[name], p.name), rate, shaft, meta)
+        hint = ": save each channel as its own array and pick it with --channel NAME"
+        return Recording(_finite(z[name], f"{p.name}: array {name!r}", hint), rate, shaft, meta)
     if ext in (".npy", ".csv"):
         if fs is None:
             raise ParameterError(f"{p.name}: {ext} files carry no sample rate; give --fs")
