@@ -238,7 +238,10 @@ def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float, runs=N
     the residuals (the first m) at the fit; the prior adds 1 / prior_std^2 to A and B
     alike (a pseudo-observation of its own). ``runs``: the residuals' layout,
     (length, is_psd) per run of Welch bins or of SES lines (`_Problem.residual_runs`;
-    default one run of m bins).
+    default one run of m bins). Runs are taken as independent of each other: the
+    resolutions of one record are not (with several ``nperseg`` their bins share the
+    data), so there the std comes out low by up to the square root of the number of
+    resolutions.
 
     Returns (std of each theta, eigenvalues and eigenvectors of the data's effective
     Fisher matrix A B^-1 A, whose inverse is the data-only covariance).
