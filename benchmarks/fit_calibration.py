@@ -19,7 +19,7 @@ Per parameter the JSON gives:
 
 It also gives the rms over all values of error / reported std ("rms_z"), and each set's
 values. Every set compiles its own programs, because a target is static in the fit's
-programs. That is most of the time: about 40 s a set on 2 cores.
+programs. That is most of the time: 17-29 s a set on 2 cores.
 """
 
 from __future__ import annotations

@@ -342,7 +342,7 @@ def fit(
             status = []
             for i, s in enumerate(rel_std):
                 below = identified_below(space.paths[i])
-                if s < below:
+                if s < min(below, loose):  # and not on the prior alone
                     status.append("identified")
                     reasons[i] = f"std {100 * s:.3g} % < {100 * below:g} %"
                 elif s < loose:

@@ -133,7 +133,13 @@ def make_target(
         ParameterError: a band outside (0, fs/2), a record too short for the
             resolution asked, or an inconsistent SES specification.
     """
-    x = np.asarray(measured, dtype=float).ravel()
+    x = np.asarray(measured, dtype=float)
+    if sum(d > 1 for d in x.shape) > 1:
+        raise ParameterError(
+            f"measured must be one signal (1-D, or a single row or column), got shape "
+            f"{x.shape}: give each channel its own target (make_target(..., channel=))"
+        )
+    x = x.ravel()
     if not (np.isfinite(fs) and fs > 0):
         raise ParameterError(f"fs must be positive, got {fs!r}")
     if not np.all(np.isfinite(x)):

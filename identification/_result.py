@@ -55,8 +55,10 @@ class FitResult:
         status: per parameter 'identified', 'weak', 'unconstrained' (converged fits
             only), 'not converged' or 'not computed' (``covariance=False``).
         status_reason: per parameter, why it got its status (downgrades explained).
-        eigenvalues, eigenvectors: of the Fisher matrix J^T J / s^2 in log
-            coordinates (columns are eigenvectors, ascending eigenvalues).
+        eigenvalues, eigenvectors: of the data's effective Fisher matrix in log
+            coordinates, the inverse of the data-only covariance (`_covariance`;
+            columns are eigenvectors, ascending eigenvalues, 0 where the data do not
+            constrain).
         history: objective per step (spectral loss + prior) [dB^2] (NaN: rejected).
         initial_loss, final_loss: spectral loss (no prior) at the start and at the
             fitted values, with the fixed seeds [dB^2].
@@ -201,16 +203,19 @@ class FitResult:
         }
 
 
-#: Correlation of Welch PSD estimates one and two bins apart, periodic Hann window:
-#: |sum w^2 e^(-2 pi i k n / N)|^2 / (sum w^2)^2 = (2/3)^2 and (1/6)^2, nothing further
-#: (w^2 holds only the first two harmonics of the segment). The log of a many-segment
-#: average keeps it (first order). Their sum over all lags, 1 + 2 (4/9 + 1/36) = 35/18,
-#: is the variance factor of a sum over a run of bins that a smooth Jacobian sees.
-HANN_BIN_CORRELATION = (4.0 / 9.0, 1.0 / 36.0)
+#: Correlation of Welch PSD estimates (periodic Hann window, 50 % overlap, as
+#: `welch_psd` computes them) one, two and three bins apart, for a locally flat
+#: spectrum. For Gaussian noise, bins l apart of segments D samples apart have the
+#: covariance |sum_n w(n) w(n + D) e^(-2 pi i l n / N)|^2; with many segments a bin of
+#: the average correlates with its neighbours as [C(l, 0) + 2 C(l, N/2)] / [C(0, 0) +
+#: 2 C(0, N/2)]: 0.4590, 0.0395, 0.0015 and nothing further (one segment alone: 4/9 and
+#: 1/36). The log of the average keeps them (first order). Their sum over all lags,
+#: 2.00, is the variance factor of a sum over a run of bins that a smooth Jacobian sees.
+WELCH_BIN_CORRELATION = (0.4590, 0.0395, 0.0015)
 
 
 def _meat(jd: np.ndarray, runs) -> np.ndarray:
-    """J^T R J: R the residuals' correlation, `HANN_BIN_CORRELATION` within each run
+    """J^T R J: R the residuals' correlation, `WELCH_BIN_CORRELATION` within each run
     of Welch bins (``runs``: (length, is_psd) in order), none across runs or among
     SES lines."""
     out = jd.T @ jd
@@ -220,7 +225,7 @@ def _meat(jd: np.ndarray, runs) -> np.ndarray:
         start += length
         if not is_psd:
             continue
-        for lag, rho in enumerate(HANN_BIN_CORRELATION, start=1):
+        for lag, rho in enumerate(WELCH_BIN_CORRELATION, start=1):
             if length > lag:
                 cross = j[:-lag].T @ j[lag:]
                 out += rho * (cross + cross.T)
@@ -232,41 +237,55 @@ def _meat(jd: np.ndarray, runs) -> np.ndarray:
 def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float, runs=None):
     """Covariance of theta (log values) at the fit, as a sandwich: the fit minimises
     the plain sum of squares, while neighbouring Welch bins are correlated
-    (`HANN_BIN_CORRELATION`), so with A = J^T J / s^2 (the Gauss-Newton information)
+    (`WELCH_BIN_CORRELATION`), so with A = J^T J / s^2 (the Gauss-Newton information)
     and B = J^T R J / s^2 the estimator's covariance is A^-1 B A^-1 (for R = I the
     Laplace A^-1). s^2 is the residuals' variance per bin, from the spectral part of
-    the residuals (the first m) at the fit; the prior adds 1 / prior_std^2 to A and B
-    alike (a pseudo-observation of its own). ``runs``: the residuals' layout,
-    (length, is_psd) per run of Welch bins or of SES lines (`_Problem.residual_runs`;
-    default one run of m bins). Runs are taken as independent of each other: the
-    resolutions of one record are not (with several ``nperseg`` their bins share the
-    data), so there the std comes out low by up to the square root of the number of
-    resolutions.
+    the residuals (the first m) at the fit. The prior adds P = 1 / prior_std^2 to A
+    and B alike (a pseudo-observation of its own: (A + P)^-1 (B + P) (A + P)^-1, which
+    tends to prior_std where the data say nothing). That is the prior as stated; the
+    objective weights it as if the residuals were 1 dB rms and independent every
+    `HANN_ENBW` bins (`_Problem`), so the two agree when the fit's residuals are
+    about 1.2 dB rms; the difference matters only for parameters the data barely
+    inform.
 
-    Returns (std of each theta, eigenvalues and eigenvectors of the data's effective
-    Fisher matrix A B^-1 A, whose inverse is the data-only covariance).
+    ``runs``: the residuals' layout, (length, is_psd) per run of Welch bins or of SES
+    lines (`_Problem.residual_runs`; default one run of m bins). Runs are taken as
+    independent of each other. The resolutions of one record are not (with several
+    ``nperseg`` their bins share the data), so there the std comes out low by up to
+    the square root of the number of resolutions; nor, less so, are the channels of
+    one record (the same excitation drives both).
+
+    Computed in the basis that whitens A (A^+ = W W^T), where W^T B W has the
+    condition number of R (at most about 13), so that directions the data barely constrain
+    keep their eigenvalues. Returns (std of each theta; eigenvalues, ascending, and
+    eigenvectors of the data's effective Fisher matrix A B^+ A, the inverse of the
+    data-only covariance A^+ B A^+: 0 along directions the data do not constrain).
     """
     rd, jd = r[:m], jac[:m]
     n = jd.shape[1]
     runs = ((m, True),) if runs is None else tuple(runs)
     s2 = float(rd @ rd) / max(m - n, 1)
+    if not (math.isfinite(s2) and s2 > 0):
+        raise ValueError(f"the residuals' variance is {s2!r}: no covariance from zero residuals")
     a = jd.T @ jd / s2
     b = _meat(jd, runs) / s2
+    lam_a, vec_a = np.linalg.eigh(a)
+    floor = 1e-12 * max(float(lam_a.max()), 1e-300)
+    keep = lam_a > floor  # directions the data constrain at all
+    v, la = vec_a[:, keep], lam_a[keep]
+    w = v / np.sqrt(la)  # A^+ = W W^T
+    mid = w.T @ b @ w
+    mid = 0.5 * (mid + mid.T)  # B in the whitened basis: R's conditioning
     if math.isfinite(prior_std):
         h_inv = np.linalg.inv(a + np.eye(n) / prior_std**2)
         cov = h_inv @ (b + np.eye(n) / prior_std**2) @ h_inv
         std = np.sqrt(np.diag(cov))
-    lam_a, vec_a = np.linalg.eigh(a)
-    floor = 1e-12 * max(float(lam_a.max()), 1e-300)
-    keep = lam_a > floor  # directions the data constrain at all
-    a_pinv = (vec_a[:, keep] / lam_a[keep]) @ vec_a[:, keep].T
-    cov_data = a_pinv @ b @ a_pinv  # A^+ B A^+ on the constrained subspace
-    lam_c, vec = np.linalg.eigh(cov_data)
-    c_floor = 1e-300 + 1e-15 * max(float(lam_c.max()), 0.0)
-    lam = np.where(lam_c > c_floor, 1.0 / np.maximum(lam_c, 1e-300), 0.0)
-    if not math.isfinite(prior_std):
-        std = np.sqrt(np.diag(cov_data))
-        flat = (np.abs(vec_a[:, ~keep]) > 1e-6).any(axis=1)
-        std[flat] = np.inf
-    order = np.argsort(lam)
-    return std, lam[order], vec[:, order]
+    else:
+        g = w @ np.linalg.cholesky(mid) if keep.any() else np.zeros((n, 0))
+        std = np.sqrt((g**2).sum(axis=1))  # diag(A^+ B A^+) = diag(G G^T)
+        std[(np.abs(vec_a[:, ~keep]) > 1e-6).any(axis=1)] = np.inf
+    ah = v * np.sqrt(la)  # A = Ah Ah^T on the constrained subspace
+    fisher = ah @ np.linalg.solve(mid, ah.T) if keep.any() else np.zeros((n, n))
+    lam, vec = np.linalg.eigh(0.5 * (fisher + fisher.T))
+    lam[lam <= 1e-12 * max(float(lam.max()), 0.0)] = 0.0  # rounding along null directions
+    return std, lam, vec

@@ -41,7 +41,7 @@ def recovery_case(rig, paths, *, fs, duration, seed, noise_seed, perturb_seed):
 
 
 def _check_recovery(res, true):
-    """Every parameter the data constrain to the precision asked (Laplace std below half
+    """Every parameter the data constrain to the precision asked (reported std below half
     the tolerance: the tolerance is 2 sigma) is recovered within the tolerance; returns
     their paths."""
     ident = []

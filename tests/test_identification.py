@@ -90,7 +90,7 @@ def test_covariance_matches_the_scatter_of_a_least_squares_fit_to_welch_bins():
     records of white noise, the log of their Welch PSD (scipy, Hann, 50 % overlap)
     fitted by least squares on four fixed shapes (a level, a slope, a ripple and a
     3-bin-wide peak). The std `_covariance` reports from each record's residuals is
-    the scatter of the fitted coefficients within 10 % (measured: 0.98-1.01); counting
+    the scatter of the fitted coefficients within 10 % (measured: 0.99-1.02); counting
     the bins as independent, or as 1/1.5 independent, gives 0.70-0.74 and 0.86-0.90."""
     import math
 
