@@ -31,7 +31,7 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgear import ParameterError, squared_envelope_spectrum, welch_psd
+from jaxgear import ParameterError, one_signal, squared_envelope_spectrum, welch_psd
 
 _TINY = 1e-300  # PSD floor before the log (float64)
 
@@ -133,13 +133,8 @@ def make_target(
         ParameterError: a band outside (0, fs/2), a record too short for the
             resolution asked, or an inconsistent SES specification.
     """
-    x = np.asarray(measured, dtype=float)
-    if sum(d > 1 for d in x.shape) > 1:
-        raise ParameterError(
-            f"measured must be one signal (1-D, or a single row or column), got shape "
-            f"{x.shape}: give each channel its own target (make_target(..., channel=))"
-        )
-    x = x.ravel()
+    hint = ": give each channel its own target (make_target(..., channel=))"
+    x = one_signal(measured, "measured", hint)
     if not (np.isfinite(fs) and fs > 0):
         raise ParameterError(f"fs must be positive, got {fs!r}")
     if not np.all(np.isfinite(x)):

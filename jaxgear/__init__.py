@@ -5,6 +5,7 @@ from importlib.metadata import PackageNotFoundError, version
 from ._errors import JaxgearError as JaxgearError
 from ._errors import ParameterError as ParameterError
 from ._errors import SimulationError as SimulationError
+from ._errors import one_signal as one_signal
 from ._model.compiled import Model as Model
 from ._model.compiled import build_model as build_model
 from ._model.components import Dof as Dof

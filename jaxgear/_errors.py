@@ -1,4 +1,7 @@
-"""Exceptions raised for user errors and failed simulations."""
+"""Exceptions raised for user errors and failed simulations, and the check of a signal's
+shape that several readers share."""
+
+import numpy as np
 
 
 class JaxgearError(Exception):
@@ -11,3 +14,16 @@ class ParameterError(JaxgearError, ValueError):
 
 class SimulationError(JaxgearError, RuntimeError):
     """The solver failed or produced non-finite values."""
+
+
+def one_signal(x, what: str, hint: str = "") -> np.ndarray:
+    """``x`` as one 1-D float signal: a 1-D array, or one row or column of a 2-D one
+    (CWRU stores (N, 1)). An array of several signals raises `ParameterError` naming
+    ``what``, its shape and ``hint``: ravelling it would chain or interleave them."""
+    x = np.asarray(x, dtype=float)
+    if sum(d > 1 for d in x.shape) > 1:
+        raise ParameterError(
+            f"{what}: expected one signal (a 1-D array or a single column), got an array "
+            f"of shape {x.shape}{hint}"
+        )
+    return x.ravel()

@@ -20,7 +20,7 @@ import warnings
 
 import numpy as np
 
-from .._errors import ParameterError
+from .._errors import ParameterError, one_signal
 
 #: CWRU records of known rate whose file names need not say it: the normal baseline
 #: (records 97-100, 0-3 hp; ``normal_<load>_<record>.mat`` in the archive's names) is
@@ -71,15 +71,7 @@ class Recording:
 
 
 def _finite(x: np.ndarray, what: str, hint: str = "") -> np.ndarray:
-    """One signal as a 1-D float array: a 1-D array, or one row or column of a 2-D one
-    (CWRU stores (N, 1)); several signals in one array are refused, not concatenated."""
-    x = np.asarray(x, dtype=float)
-    if sum(d > 1 for d in x.shape) > 1:
-        raise ParameterError(
-            f"{what}: expected one signal (a 1-D array or a single column), got an array "
-            f"of shape {x.shape}{hint}"
-        )
-    x = x.ravel()
+    x = one_signal(x, what, hint)
     if x.size < 16:
         raise ParameterError(f"{what}: expected a signal of at least 16 samples, got {x.size}")
     if not np.all(np.isfinite(x)):
