@@ -361,6 +361,15 @@ def test_converged_fit_reports_converged_and_statuses(small_fit):
     assert rep["converged"] is True and rep["reason"] == res.reason
     assert set(rep["criteria"]) == {"rel_change", "step_norm", "scaled_grad"}
     assert all("std" in rep["params"][p]["status_reason"] for p in res.paths)
+    # the status rule, per kind: identified below half the precision asked of the kind
+    # (and below half the prior's std), unconstrained at or above half the prior's std
+    loose = min(idf._result.UNCONSTRAINED_STD, 0.5 * 1.0)  # fit's default prior_std 1
+    for p, s, r in zip(res.paths, res.status, res.rel_std):
+        below = idf.identified_below(p)
+        assert below == idf.IDENTIFIED_STD[idf._space.kind_of(p)]
+        want = "identified" if r < min(below, loose) else "weak" if r < loose else "unconstrained"
+        assert s == want, (p, s, r, below)
+    assert rep["identifiability"]["identified_below_rel_std"]["stiffness"] == 0.015
 
 
 def test_fit_cut_off_by_max_steps_is_not_converged(small_case):
