@@ -7,7 +7,7 @@ import json
 import math
 import os
 
-from ._fit import DEFAULT_METHOD, METHODS
+from ._fit import DEFAULT_METHOD, DEFAULT_SEEDS, METHODS
 
 
 def add_parser(sub) -> None:
@@ -88,9 +88,9 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--seeds",
         type=int,
-        default=20,
-        help="slip seeds averaged per step (20: with 4 the fit's optimum is biased by "
-        "about 3 std; README, issue 14)",
+        default=DEFAULT_SEEDS,
+        help=f"slip seeds averaged per step ({DEFAULT_SEEDS}: with 4 the fit's optimum is "
+        "biased by about 3 std; README, issue 14)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the slip draws (0)")
     p.add_argument("--free-gain", action="store_true", help="fit the PSD shape, not its level")

@@ -77,6 +77,8 @@ METHODS = ("lm", "optx-lm", "optx-gn", "lbfgs", "adam")
 
 
 DEFAULT_METHOD = METHODS[0]
+#: Slip seeds per step, for `fit` and `jaxgear fit` alike (the docstring of `fit` says why).
+DEFAULT_SEEDS = 20
 
 
 #: Default stopping tolerances (module docstring): relative objective change of a
@@ -137,7 +139,7 @@ def fit(
     method: str = DEFAULT_METHOD,
     steps: int | None = None,
     duration: float = 0.25,
-    seeds: int = 4,
+    seeds: int = DEFAULT_SEEDS,
     seed: int = 0,
     learning_rate=0.05,
     prior_std: float = 1.0,
@@ -185,11 +187,13 @@ def fit(
             L-BFGS and Adam).
         duration: simulated duration per seed and step [s] (several records: one
             value for all, or one per record).
-        seeds: slip seeds simulated and averaged (as spectra) per step. Few seeds bias
-            the optimum: on a synthetic CWRU record (1 s at 48 kHz, 0.1 s per seed) 4
-            seeds put the DE resonator's damping 4-10 % low on all of 6 records (about
-            3 reported std), 20 seeds within -3.7..+2.1 % (`jaxgear fit`'s default is
-            20; README, "Why the default fit missed the 2-std test with 4 seeds").
+        seeds: slip seeds simulated and averaged (as spectra) per step (default
+            `DEFAULT_SEEDS`, 20, as `jaxgear fit`). Few seeds cost accuracy the std
+            does not fully show: on a synthetic CWRU record (1 s at 48 kHz, 0.1 s per
+            seed) 4 seeds put the DE resonator's damping 4-10 % low on all of 6
+            records (about 3 reported std), 20 seeds within -3.7..+2.1 % (README, "Why
+            the default fit missed the 2-std test with 4 seeds"). Short tests pass
+            fewer.
         seed: seed of the slip draws (and of the restarts' starts).
         learning_rate: Adam's rate in log units (0.05 = 5 % per step at most,
             roughly) or an optax schedule (step -> rate).
