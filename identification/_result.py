@@ -33,8 +33,10 @@ def identified_below(path: str) -> float:
 UNCONSTRAINED_STD = 0.5
 
 
-#: Equivalent noise bandwidth of the Hann window [bins]: neighbouring Welch bins are
-#: correlated, so the residuals carry about 1/ENBW independent values per bin.
+#: Equivalent noise bandwidth of the Hann window [bins]. Only the objective's prior
+#: weight uses it (`_Problem`), as it always has, so that fits stay reproducible; the
+#: covariance counts the bins' correlation exactly (`WELCH_BIN_CORRELATION`, whose
+#: variance factor is 2.0, not 1.5).
 HANN_ENBW = 1.5
 
 
