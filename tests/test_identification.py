@@ -172,7 +172,7 @@ def test_gradients_match_finite_differences(cwru_case):
 N_SETS = 12  # independent (measured record, fit seeds) pairs of the calibration test
 
 
-def test_laplace_std_matches_the_scatter_of_the_optimum(cwru_case):
+def test_reported_std_matches_the_scatter_of_the_optimum(cwru_case):
     """Are the reported uncertainties honest? Oracle: the estimator's own scatter over
     independent "measured" records and fit seeds. At the truth, the Gauss-Newton step
     ``-(J^T J)^-1 J^T r`` is the fitted optimum's error to first order (full LM fits
