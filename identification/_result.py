@@ -216,24 +216,38 @@ class FitResult:
 WELCH_BIN_CORRELATION = (0.4590, 0.0395, 0.0015)
 
 
-def _meat(jd: np.ndarray, runs) -> np.ndarray:
+def _meat(jd: np.ndarray, runs, scale=None) -> np.ndarray:
     """J^T R J: R the residuals' correlation, `WELCH_BIN_CORRELATION` within each run
     of Welch bins (``runs``: (length, is_psd) in order), none across runs or among
-    SES lines."""
-    out = jd.T @ jd
+    SES lines; each run's block times its ``scale`` (default 1)."""
+    out = np.zeros((jd.shape[1], jd.shape[1]))
     start = 0
-    for length, is_psd in runs:
+    for k, (length, is_psd) in enumerate(runs):
         j = jd[start : start + length]
         start += length
-        if not is_psd:
-            continue
-        for lag, rho in enumerate(WELCH_BIN_CORRELATION, start=1):
-            if length > lag:
-                cross = j[:-lag].T @ j[lag:]
-                out += rho * (cross + cross.T)
+        block = j.T @ j
+        if is_psd:
+            for lag, rho in enumerate(WELCH_BIN_CORRELATION, start=1):
+                if length > lag:
+                    cross = j[:-lag].T @ j[lag:]
+                    block += rho * (cross + cross.T)
+        out += (1.0 if scale is None else scale[k]) * block
     if start != jd.shape[0]:
         raise ValueError(f"residual runs cover {start} rows, the Jacobian has {jd.shape[0]}")
     return out
+
+
+def _run_variances(rd: np.ndarray, runs, n: int) -> np.ndarray:
+    """Each run's residual variance per bin, its share of the n fitted degrees of
+    freedom taken out by length: runs differ in weight (`residuals` scales each by
+    1 / sqrt(its length)), in Welch averages and in misfit."""
+    m = rd.size
+    out, start = [], 0
+    for length, _ in runs:
+        part = rd[start : start + length]
+        start += length
+        out.append(float(part @ part) / max(length * (1.0 - n / m), 1.0) if length else 0.0)
+    return np.asarray(out)
 
 
 def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float, runs=None):
@@ -242,9 +256,12 @@ def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float, runs=N
     (`WELCH_BIN_CORRELATION`), so with A = J^T J / s^2 (the Gauss-Newton information)
     and B = J^T R J / s^2 the estimator's covariance is A^-1 B A^-1 (for R = I the
     Laplace A^-1). s^2 is the residuals' variance per bin, from the spectral part of
-    the residuals (the first m) at the fit. The prior adds P = 1 / prior_std^2 to A
-    and B alike (a pseudo-observation of its own: (A + P)^-1 (B + P) (A + P)^-1, which
-    tends to prior_std where the data say nothing). That is the prior as stated; the
+    the residuals (the first m) at the fit; in B each run's block counts with its own
+    variance (`_run_variances`: records, channels and resolutions differ in weight
+    and misfit), so that B = sum over runs of s_k^2 J_k^T R_k J_k / s^4. The prior
+    adds P = 1 / prior_std^2 to A and B alike (a pseudo-observation of its own:
+    (A + P)^-1 (B + P) (A + P)^-1, which tends to prior_std where the data say
+    nothing). That is the prior as stated; the
     objective weights it as if the residuals were 1 dB rms and independent every
     `HANN_ENBW` bins (`_Problem`), so the two agree when the fit's residuals are
     about 1.2 dB rms; the difference matters only for parameters the data barely
@@ -257,11 +274,14 @@ def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float, runs=N
     the square root of the number of resolutions; nor, less so, are the channels of
     one record (the same excitation drives both).
 
-    Computed in the basis that whitens A (A^+ = W W^T), where W^T B W has the
-    condition number of R (at most about 13), so that directions the data barely constrain
-    keep their eigenvalues. Returns (std of each theta; eigenvalues, ascending, and
-    eigenvectors of the data's effective Fisher matrix A B^+ A, the inverse of the
-    data-only covariance A^+ B A^+: 0 along directions the data do not constrain).
+    Without a prior (and for the eigenvalues) it is computed in the basis that whitens
+    A (A^+ = W W^T), where W^T B W has about the condition number of R (at most about
+    13), so that directions the data barely constrain keep their eigenvalues; with one,
+    A + P is well conditioned and inverted directly.
+
+    Returns (std of each theta; eigenvalues, ascending, and eigenvectors of the data's
+    effective Fisher matrix A B^+ A, the inverse of the data-only covariance
+    A^+ B A^+: 0 along directions the data do not constrain).
     """
     rd, jd = r[:m], jac[:m]
     n = jd.shape[1]
@@ -270,7 +290,7 @@ def _covariance(r: np.ndarray, jac: np.ndarray, m: int, prior_std: float, runs=N
     if not (math.isfinite(s2) and s2 > 0):
         raise ValueError(f"the residuals' variance is {s2!r}: no covariance from zero residuals")
     a = jd.T @ jd / s2
-    b = _meat(jd, runs) / s2
+    b = _meat(jd, runs, _run_variances(rd, runs, n) / s2) / s2  # each run its own variance
     lam_a, vec_a = np.linalg.eigh(a)
     floor = 1e-12 * max(float(lam_a.max()), 1e-300)
     keep = lam_a > floor  # directions the data constrain at all

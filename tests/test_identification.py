@@ -119,6 +119,40 @@ def test_covariance_matches_the_scatter_of_a_least_squares_fit_to_welch_bins():
         _covariance(res[0], jac, m, math.inf, ((m - 1, True),))
 
 
+def test_covariance_counts_each_run_with_its_own_variance():
+    """Two runs of residuals as a fit of two records (or resolutions) gives them: log
+    Welch PSDs of white noise of 32 and of 4 segments (variances 8x apart), each run
+    weighted by 1 / sqrt(2 x its length) as `residuals` weights; each run's level and
+    a shared slope fitted by least squares over 400 draws. The reported std is the
+    scatter within 15 % (measured 0.96-1.06); with one variance pooled over both runs
+    it was 2.25 and 0.72 for the two levels."""
+    import math
+
+    import scipy.signal
+
+    from identification._result import _covariance
+
+    rng = np.random.default_rng(2)
+
+    def log_psd(n_seg):
+        x = rng.normal(size=(400, (n_seg + 1) * 128))
+        return 10 * np.log10(scipy.signal.welch(x, 1.0, nperseg=256, noverlap=128)[1][:, 5:120])
+
+    d1, d2 = log_psd(32), log_psd(4)
+    m1, m2 = d1.shape[1], d2.shape[1]
+    w1, w2 = 1 / np.sqrt(2 * m1), 1 / np.sqrt(2 * m2)
+    r = np.concatenate([(d1 - d1.mean(0)) * w1, (d2 - d2.mean(0)) * w2], 1)
+    jac = np.zeros((m1 + m2, 3))
+    jac[:m1, 0], jac[m1:, 1] = w1, w2
+    jac[:m1, 2], jac[m1:, 2] = np.linspace(-1, 1, m1) * w1, np.linspace(-1, 1, m2) * w2
+    coef = np.linalg.lstsq(jac, r.T, rcond=None)[0].T
+    res = r - coef @ jac.T
+    runs = ((m1, True), (m2, True))
+    reported = np.mean([_covariance(x, jac, m1 + m2, math.inf, runs)[0] for x in res], 0)
+    ratio = reported / coef.std(axis=0, ddof=1)
+    assert np.all((ratio > 0.85) & (ratio < 1.15)), ratio
+
+
 # --- CWRU: one problem, compiled once, serves the gradient, LM and Adam tests ------
 
 
