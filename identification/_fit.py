@@ -64,10 +64,9 @@ from ._losses import SpectralTarget
 from ._problem import _keys, _loss, _prior_part, _Problem, _residuals_and_jacobian
 from ._result import (
     AGREE_STD,
-    UNCONSTRAINED_STD,
     FitResult,
     _covariance,
-    identified_below,
+    statuses,
 )
 from ._space import ParamSpace, split_record
 
@@ -342,21 +341,7 @@ def fit(
         final_loss = float(final @ final)
         main["objective"] = float(r @ r)
         if main["converged"]:
-            loose = min(UNCONSTRAINED_STD, 0.5 * prior_std)  # the data halve the prior's std?
-            status = []
-            for i, s in enumerate(rel_std):
-                below = identified_below(space.paths[i])
-                if s < min(below, loose):  # and not on the prior alone
-                    status.append("identified")
-                    reasons[i] = f"std {100 * s:.3g} % < {100 * below:g} %"
-                elif s < loose:
-                    status.append("weak")
-                    reasons[i] = f"std {100 * s:.3g} % >= {100 * below:g} %"
-                else:
-                    status.append("unconstrained")
-                    reasons[i] = (
-                        f"std {100 * s:.3g} % >= {100 * loose:g} %: the data barely inform it"
-                    )
+            status, reasons = statuses(space.paths, rel_std, prior_std)
         else:
             status = ["not converged"] * n
             reasons = [f"the fit did not converge: {main['reason']}"] * n

@@ -29,6 +29,27 @@ def identified_below(path: str) -> float:
     return IDENTIFIED_STD[kind_of(path)]
 
 
+def statuses(paths, rel_std, prior_std: float) -> tuple[list[str], list[str]]:
+    """The status of each parameter of a converged fit, and why: ``identified`` below
+    `identified_below` of its kind and below half the prior's std (the data, not the
+    prior, pin it), ``unconstrained`` at or above min(`UNCONSTRAINED_STD`, half the
+    prior's std), ``weak`` between."""
+    loose = min(UNCONSTRAINED_STD, 0.5 * prior_std)  # the data halve the prior's std?
+    status, reasons = [], []
+    for p, s in zip(paths, rel_std):
+        below = identified_below(p)
+        if s < min(below, loose):
+            status.append("identified")
+            reasons.append(f"std {100 * s:.3g} % < {100 * below:g} %")
+        elif s < loose:
+            status.append("weak")
+            reasons.append(f"std {100 * s:.3g} % >= {100 * below:g} %")
+        else:
+            status.append("unconstrained")
+            reasons.append(f"std {100 * s:.3g} % >= {100 * loose:g} %: the data barely inform it")
+    return status, reasons
+
+
 #: ... and above which (or above half the prior's std) the data do not constrain it.
 UNCONSTRAINED_STD = 0.5
 

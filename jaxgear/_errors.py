@@ -23,7 +23,7 @@ def one_signal(x, what: str, hint: str = "") -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if sum(d > 1 for d in x.shape) > 1:
         raise ParameterError(
-            f"{what}: expected one signal (a 1-D array or a single column), got an array "
-            f"of shape {x.shape}{hint}"
+            f"{what}: expected one signal (a 1-D array, a single row or a single column), "
+            f"got an array of shape {x.shape}{hint}"
         )
     return x.ravel()

@@ -52,6 +52,8 @@ def test_bad_input_is_named():
         idf.make_target(x, FS, band=(100.0, 30000.0))
     with pytest.raises(jg.ParameterError, match="band"):
         idf.make_target(x, FS, band=(-5.0, 1000.0))
+    with pytest.raises(jg.ParameterError, match=r"measured: .*shape \(2, 4800\).*channel="):
+        idf.make_target(x[:9600].reshape(2, 4800), FS)  # two channels: refused, not chained
     with pytest.raises(jg.ParameterError, match="Welch segments needs"):
         idf.make_target(x[:4000], FS, nperseg=4096)
     with pytest.raises(jg.ParameterError, match="only positive"):
@@ -395,15 +397,26 @@ def test_converged_fit_reports_converged_and_statuses(small_fit):
     assert rep["converged"] is True and rep["reason"] == res.reason
     assert set(rep["criteria"]) == {"rel_change", "step_norm", "scaled_grad"}
     assert all("std" in rep["params"][p]["status_reason"] for p in res.paths)
-    # the status rule, per kind: identified below half the precision asked of the kind
-    # (and below half the prior's std), unconstrained at or above half the prior's std
-    loose = min(idf._result.UNCONSTRAINED_STD, 0.5 * 1.0)  # fit's default prior_std 1
-    for p, s, r in zip(res.paths, res.status, res.rel_std):
-        below = idf.identified_below(p)
-        assert below == idf.IDENTIFIED_STD[idf._space.kind_of(p)]
-        want = "identified" if r < min(below, loose) else "weak" if r < loose else "unconstrained"
-        assert s == want, (p, s, r, below)
+    assert res.status == ["identified", "weak", "identified"]  # res_k, res_c, the level
     assert rep["identifiability"]["identified_below_rel_std"]["stiffness"] == 0.015
+
+
+def test_status_rule_per_kind_and_prior():
+    """Values either side of each threshold: a stiffness identified below 1.5 %, a
+    damping below 5 %, a fault size below 15 %, none of them on the prior alone (below
+    half the prior's std), unconstrained from min(50 %, half the prior's std) up."""
+    from identification._result import statuses
+
+    k, c, w = "blocks.de.res_k", "blocks.de.res_c", "blocks.de.fault.width"
+    paths = [k, k, c, c, w, w, k, k]
+    rel = [0.014, 0.016, 0.049, 0.051, 0.14, 0.16, 0.49, 0.51]
+    got, why = statuses(paths, rel, 1.0)
+    assert got == ["identified", "weak", "identified", "weak", "identified", "weak",
+                   "weak", "unconstrained"]  # fmt: skip
+    assert "1.5 %" in why[1] and "50 %" in why[7]
+    # a tight prior: the size at 14 % is no longer identified (half the prior is 10 %)
+    got, _ = statuses([w, w, k], [0.14, 0.09, 0.014], 0.2)
+    assert got == ["unconstrained", "identified", "identified"]
 
 
 def test_fit_cut_off_by_max_steps_is_not_converged(small_case):
@@ -441,7 +454,7 @@ def test_restarts_with_fresh_seeds_apply_the_agreement_rule(small_case):
     for i, s in enumerate(res.status):
         if s == "identified":
             assert res.spread[i] <= _fit.AGREE_STD * res.rel_std[i]
-        elif res.rel_std[i] < _fit.identified_below(res.paths[i]):
+        elif res.rel_std[i] < idf.identified_below(res.paths[i]):
             assert "other start and slip seeds" in res.status_reason[i]
 
 
