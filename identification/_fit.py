@@ -451,4 +451,5 @@ def fit(
         status_reason=reasons,
         restarts=runs,
         spread=spread,
+        prior_std=float(prior_std),
     )

@@ -97,6 +97,8 @@ class FitResult:
             per record [dB^2] with the fixed seeds (several records or channels);
             with several channels of a record also 'channels' (the DOFs, per
             record) and 'channel_initial' / 'channel_final' (per record, per channel).
+        prior_std: the fit's prior std [log units] (inf: none); the report's
+            ``unconstrained_above_rel_std`` is min(`UNCONSTRAINED_STD`, half of it).
     """
 
     rig: Rig
@@ -125,6 +127,7 @@ class FitResult:
     spread: np.ndarray | None = None
     rigs: list = dataclasses.field(default_factory=list)
     record_losses: dict = dataclasses.field(default_factory=dict)
+    prior_std: float = 1.0  # the fit's, for the status rule's thresholds
 
     def report(self) -> dict:
         """JSON-serialisable summary (what ``jaxgear fit --report`` writes)."""
@@ -183,7 +186,7 @@ class FitResult:
                     p: [num(v) for v in self.eigenvectors[i]] for i, p in enumerate(self.paths)
                 },
                 "identified_below_rel_std": dict(IDENTIFIED_STD),
-                "unconstrained_above_rel_std": UNCONSTRAINED_STD,
+                "unconstrained_above_rel_std": min(UNCONSTRAINED_STD, 0.5 * self.prior_std),
                 "restarts_agree_within_std": AGREE_STD,
             },
             "history": [num(v) for v in self.history],
