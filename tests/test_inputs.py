@@ -96,7 +96,14 @@ def test_a_table_with_a_time_column_reads_the_signal(tmp_path):
     rec = load(index, fs=12000.0)
     assert np.allclose(rec.signal, x) and "sample index" in rec.meta["notes"][0]
     np.save(tmp_path / "one.npy", np.c_[x, 2 * x])  # no time column: the first, as before
-    np.testing.assert_array_equal(load(tmp_path / "one.npy", fs=12000.0).signal, x)
+    rec = load(tmp_path / "one.npy", fs=12000.0)
+    np.testing.assert_array_equal(rec.signal, x)
+    assert rec.meta["notes"] == ["the table has 2 columns: read the first"]
+    import scipy.io.wavfile
+
+    scipy.io.wavfile.write(tmp_path / "two.wav", 12000, np.c_[x, 2 * x].astype(np.float32))
+    rec = load(tmp_path / "two.wav")
+    assert np.allclose(rec.signal, x) and "2 channels: read the first" in rec.meta["notes"][0]
 
 
 def test_an_npz_array_of_several_signals_is_refused_not_concatenated(tmp_path):

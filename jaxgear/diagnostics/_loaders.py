@@ -294,7 +294,10 @@ def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
         meta = {"format": ext[1:], "file": p.name, "unit_assumed": True}
         if x.ndim == 2:
             x = x if x.shape[0] >= x.shape[1] else x.T  # samples along the first axis
+            cols = x.shape[1]
             x, note = _first_signal_column(x, fs, p.name)
+            if not note and cols > 1:  # say what was left unread
+                note = f"the table has {cols} columns: read the first"
             if note:
                 meta["notes"] = [note]
         return Recording(_finite(x, p.name), fs, None, meta)
@@ -306,9 +309,12 @@ def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
         except Exception as e:
             raise ParameterError(f"{p.name}: not a readable .wav file ({e})") from None
         x = np.asarray(x, dtype=float)
-        x = x[:, 0] if x.ndim == 2 else x
         meta = {"format": "wav", "file": p.name, "stated_fs": float(rate), "fs_source": "header"}
         meta["unit_assumed"] = True
+        if x.ndim == 2:
+            if x.shape[1] > 1:  # say what was left unread
+                meta["notes"] = [f"the file has {x.shape[1]} channels: read the first"]
+            x = x[:, 0]
         return Recording(_finite(x, p.name), float(fs or rate), None, meta)
     raise ParameterError(
         f"{p.name}: unknown format {ext or '(none)'}; expected .mat, .npz, .npy, .csv or .wav"
