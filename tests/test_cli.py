@@ -165,7 +165,8 @@ def test_recommended_xla_flags_are_merged_and_version_gated(monkeypatch):
 
 def test_main_called_from_python_leaves_jax_config_alone(tmp_path, monkeypatch, capsys):
     """`jaxgear.cli.main` in this process does not set JAX's compilation cache; the
-    ``jaxgear`` command (`console_main`, a process of its own) does."""
+    ``jaxgear`` console script (``jaxgear_command``, a process of its own) does, by
+    JAX's environment variables before JAX is imported: the module imports no JAX."""
     import jax
 
     from jaxgear import cli
@@ -178,3 +179,15 @@ def test_main_called_from_python_leaves_jax_config_alone(tmp_path, monkeypatch, 
             jax.config.jax_persistent_cache_min_compile_time_secs) == before  # fmt: skip
     assert not (tmp_path / "cli-cache").exists()
     capsys.readouterr()
+    import subprocess
+    import sys
+
+    import jaxgear_command
+
+    env = {"JAXGEAR_CACHE_DIR": str(tmp_path / "cli-cache")}
+    assert jaxgear_command.cache_environment(env) == env["JAX_COMPILATION_CACHE_DIR"]
+    assert env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] == "0"
+    assert jaxgear_command.cache_environment({"JAXGEAR_CACHE": "0"}) is None
+    code = "import sys, jaxgear_command; print('jax' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.strip() == "False", out.stderr

@@ -5,7 +5,6 @@ and ``fit`` (from `identification`, an entry point loaded when the parser is bui
 defined in another package takes the same rig options with the same meaning.
 """
 
-from ._main import console_main as console_main
 from ._main import main as main
 from ._options import Parser as Parser
 from ._options import add_rig_options as add_rig_options

@@ -1,5 +1,5 @@
 import sys
 
-from . import console_main
+from . import main
 
-sys.exit(console_main())
+sys.exit(main())
