@@ -51,10 +51,12 @@ def add_parser(sub) -> None:
         "--fault-of",
         action="append",
         default=[],
-        metavar="FILE=KIND[:WIDTH]",
+        metavar="FILE=KIND[@HOUR][:WIDTH]",
         help=(
             "a recording's known fault on the sensor's bearing: KIND a fault kind (outer, "
             "inner, ball, extended_outer, extended_inner), "
+            "HOUR an outer-race fault's clock position as in --fault-clock (default: a "
+            "catalogued CWRU record's own, 3, 6 or 12; else the centre of the load zone), "
             "WIDTH the slot width [m] (default the rig's, 0.1778e-3 for races); FILE as "
             "given or its base name; repeatable"
         ),
@@ -171,14 +173,15 @@ def _pair(text: str, what: str) -> tuple[float, float]:
 
 
 def _parse_faults(a) -> dict:
-    """--fault-of FILE=KIND[:WIDTH] -> {index of the measured file: (kind, width or None)}."""
+    """--fault-of FILE=KIND[@HOUR][:WIDTH] -> {index of the measured file: (kind, width or
+    None, clock hour or None)}."""
     from jaxgear import KIND_TABLE, ParameterError
 
     out = {}
     for text in a.fault_of:
         file, eq, spec = text.rpartition("=")
         if not eq or not file or not spec:
-            raise ParameterError(f"--fault-of expects FILE=KIND[:WIDTH], got {text!r}")
+            raise ParameterError(f"--fault-of expects FILE=KIND[@HOUR][:WIDTH], got {text!r}")
         hits = [i for i, m in enumerate(a.measured) if file in (m, os.path.basename(m))]
         if len(hits) != 1:
             why = "matches none" if not hits else "matches several"
@@ -186,9 +189,22 @@ def _parse_faults(a) -> dict:
                 f"--fault-of {text!r}: {file!r} {why} of the recordings ({', '.join(a.measured)})"
             )
         kind, colon, width = spec.partition(":")
+        kind, at, hour = kind.partition("@")
         kinds = [k for k in KIND_TABLE if k != "none"]  # the fault-kind table
         if kind not in kinds:
             raise ParameterError(f"--fault-of {text!r}: KIND must be one of {', '.join(kinds)}")
+        clock = None
+        if at:
+            if KIND_TABLE[kind].race != "outer":
+                raise ParameterError(
+                    f"--fault-of {text!r}: @HOUR places an outer-race fault, not {kind}"
+                )
+            try:
+                clock = float(hour)
+            except ValueError:
+                clock = math.nan
+            if not (math.isfinite(clock) and 0 <= clock <= 12):
+                raise ParameterError(f"--fault-of {text!r}: HOUR must be a clock hour in [0, 12]")
         w = None
         if colon:
             try:
@@ -199,7 +215,7 @@ def _parse_faults(a) -> dict:
                 raise ParameterError(f"--fault-of {text!r}: WIDTH must be a positive number [m]")
         if hits[0] in out:
             raise ParameterError(f"--fault-of: {file!r} given twice")
-        out[hits[0]] = (kind, w)
+        out[hits[0]] = (kind, w, clock)
     if a.fit_fault_width and not out:
         raise ParameterError("--fit-fault-width needs a --fault-of record")
     return out
@@ -207,7 +223,8 @@ def _parse_faults(a) -> dict:
 
 def _record_rig(a, rec, fault, several: bool):
     """The rig of one recording: its speed, and its known fault (--fault-of; with
-    several recordings, those without one are healthy)."""
+    several recordings, those without one are healthy), an outer-race one where its
+    clock hour puts it (`_fault_clock`)."""
     from jaxgear.cli import build_rig
 
     b = argparse.Namespace(**vars(a))
@@ -215,9 +232,29 @@ def _record_rig(a, rec, fault, several: bool):
     b.fault_block = _fault_block(a, rec)
     if fault is not None:
         b.fault, b.fault_width_mm = fault[0], None if fault[1] is None else fault[1] * 1e3
+        b.fault_clock = fault[2]
     elif several:
-        b.fault, b.fault_width_mm = "none", None
+        b.fault, b.fault_width_mm, b.fault_clock = "none", None, None
+    b.fault_clock = _fault_clock(b, rec)
     return build_rig(b)[0]
+
+
+def _fault_clock(b, rec) -> float | None:
+    """The clock hour of a recording's outer-race fault: the one given (--fault-clock, or
+    @HOUR of --fault-of), else a catalogued CWRU outer-race record's own (3, 6 or 12 o'clock,
+    said on stderr), else None (the centre of the load zone)."""
+    from jaxgear import KIND_TABLE
+    from jaxgear.cli import say
+
+    if b.fault == "none" or KIND_TABLE[b.fault].race != "outer" or b.fault_clock is not None:
+        return b.fault_clock
+    info = rec.meta.get("cwru") or {}
+    if info.get("fault") == "outer" and info.get("position") is not None:
+        name = rec.meta.get("file") or f"record {info['record']}"
+        say(f"jaxgear: note: {name}: its outer-race fault sits at {info['position']} "
+            f"o'clock (the CWRU catalogue; override with @HOUR or --fault-clock)")  # fmt: skip
+        return float(info["position"])
+    return None
 
 
 def _fault_block(a, rec) -> str | None:
@@ -644,11 +681,11 @@ def _check_options(a) -> None:
                 f"--channel names a CWRU channel or an .npz array; a {ext} file is read from "
                 f"its first column ({plain[0]}): drop --channel"
             )
-    given = a.fault != "none" or a.fault_width_mm is not None
+    given = a.fault != "none" or a.fault_width_mm is not None or a.fault_clock is not None
     if given and (a.fault_of or len(a.measured) > 1):  # each record's fault is --fault-of's
         raise ParameterError(
-            "--fault and --fault-width-mm are for one recording without --fault-of: give "
-            "the fault as --fault-of FILE=KIND[:WIDTH]"
+            "--fault, --fault-width-mm and --fault-clock are for one recording without "
+            "--fault-of: give the fault as --fault-of FILE=KIND[@HOUR][:WIDTH]"
         )
     if a.fault_width_mm is not None and a.fault == "none":
         raise ParameterError("--fault-width-mm needs a fault: --fault is none")

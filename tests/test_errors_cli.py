@@ -328,12 +328,18 @@ def _conflicts(f):
         (["simulate", *CWRU_SHORT, "--fault", "none", "--fault-width-mm", "0.5"],
          "--fault-width-mm needs a fault: --fault is none"),
         ([*fit, "--fault-width-mm", "0.5"], "--fault-width-mm needs a fault: --fault is none"),
+        # an outer-race fault's clock position: for outer-race kinds, an hour in [0, 12]
+        (["simulate", *CWRU_SHORT, "--fault", "inner", "--fault-clock", "3"],
+         "--fault-clock places an outer-race fault; --fault is inner (an inner-race or ball "
+         "fault turns with its ring or ball)"),
+        (["simulate", *CWRU_SHORT, "--fault", "outer", "--fault-clock", "13"],
+         "--fault-clock (an hour) must be <= 12, got 13.0"),
         (["fit", NORMAL, CWRU12, "--out", "f.toml", "--fault", "inner"],
-         "--fault and --fault-width-mm are for one recording without --fault-of: give the "
-         "fault as --fault-of FILE=KIND[:WIDTH]"),
+         "--fault, --fault-width-mm and --fault-clock are for one recording without "
+         "--fault-of: give the fault as --fault-of FILE=KIND[@HOUR][:WIDTH]"),
         ([*fit, "--fault", "inner", "--fault-of", "normal_0_97.mat=outer"],
-         "--fault and --fault-width-mm are for one recording without --fault-of: give the "
-         "fault as --fault-of FILE=KIND[:WIDTH]"),
+         "--fault, --fault-width-mm and --fault-clock are for one recording without "
+         "--fault-of: give the fault as --fault-of FILE=KIND[@HOUR][:WIDTH]"),
         # 5: --channel on a file of unnamed columns
         (["diagnose", npy, "--fs", "12000", *DIAG, "--channel", "FE"],
          "--channel names a CWRU channel or an .npz array; a .npy file is read from its "

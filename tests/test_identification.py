@@ -832,6 +832,53 @@ def test_fit_cli_reads_a_lone_fe_channel_at_fe_and_puts_a_fan_end_fault_there(
         assert "blocks.fe.fault.width" in seen["paths"]
 
 
+def test_fit_cli_puts_an_outer_race_fault_at_the_records_clock_position(
+    data_dir, tmp_path, monkeypatch, capsys
+):
+    """A catalogued CWRU outer-race record's fault sits at its own clock position (148:
+    3 o'clock, `jaxgear.clock_angle(3)` = 0), under its archive name or CWRU's number, said
+    on stderr; `@HOUR` overrides it (@6: the bottom), and a plain recording's goes to the
+    centre of the load zone, as before. It was always put at the centre of the load zone,
+    where a 3 or 12 o'clock slot is not."""
+    import identification._excite as ex
+
+    class Reached(Exception):
+        pass
+
+    seen = {}
+
+    def fake_fit(rig, target, space=None, **kw):
+        seen["angle"] = float(np.ravel(rig.blocks["de"].fault.angle)[0])
+        raise Reached
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(ex, "calibrate_excitation", lambda rig, *a, **k: rig)
+    monkeypatch.setattr(idf, "fit", fake_fit)
+    src = data_dir / "cwru" / "48k_Drive_End_OR007@3_0_148.mat"
+    (tmp_path / "148.mat").write_bytes(src.read_bytes())
+    rec = jg.load_recording(src, channel="DE")
+    np.savez(tmp_path / "plain.npz", accel=rec.accel, fs=rec.fs, shaft_hz=rec.shaft_hz)
+    zone = jg.load_zone_angle(jg.rig("cwru"), "de")
+    cases = [
+        (str(src), "outer", 0.0, "3 o'clock"),
+        ("148.mat", "outer", 0.0, "3 o'clock"),
+        ("148.mat", "outer@6", -np.pi / 2, None),
+        ("148.mat", "outer@12:0.3e-3", np.pi / 2, None),
+        ("plain.npz", "outer", zone, None),
+    ]
+    for name, spec, angle, note in cases:
+        argv = ["fit", name, "--rig", "cwru", "--fault-of", f"{name}={spec}", "--out", "f.toml"]
+        with pytest.raises(Reached):
+            _cli(argv)
+        err = capsys.readouterr().err
+        assert seen["angle"] == pytest.approx(angle, abs=1e-9), (name, spec)
+        assert (note in err) if note else ("o'clock" not in err), (name, spec, err)
+    # one recording, --fault and --fault-clock: the same rule
+    with pytest.raises(Reached):
+        _cli(["fit", "148.mat", "--fault", "outer", "--fault-clock", "12", "--out", "f.toml"])
+    assert seen["angle"] == pytest.approx(np.pi / 2, abs=1e-9)
+
+
 def test_fit_cli_checks_the_level_path_before_the_calibration(data_dir, tmp_path, monkeypatch):
     """The early path check stands the calibrated level in for the 0 a rig holds before
     its calibration: one record may fit operating.force_psd; several must name @k (each

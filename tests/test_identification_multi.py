@@ -114,9 +114,10 @@ def test_fault_width_fitted_from_fault_record(two_records):
 
 
 def test_cli_fault_of_is_checked_before_any_work(tmp_path, capsys):
-    """`jaxgear fit A B --fault-of B=KIND[:WIDTH]`: a file that is not among the
-    recordings, a bad kind or width, and --fit-fault-width without a fault record fail
-    with a one-line error (exit 2) before any file is read or simulated."""
+    """`jaxgear fit A B --fault-of B=KIND[@HOUR][:WIDTH]`: a file that is not among the
+    recordings, a bad kind, clock hour or width, --fault-clock with several recordings,
+    and --fit-fault-width without a fault record fail with a one-line error (exit 2)
+    before any file is read or simulated."""
     from jaxgear.cli import main
 
     out = str(tmp_path / "f.toml")
@@ -125,6 +126,10 @@ def test_cli_fault_of_is_checked_before_any_work(tmp_path, capsys):
         (["--fault-of", "c.npz=inner"], "matches none"),
         (["--fault-of", "b.npz=crack"], "KIND must be"),
         (["--fault-of", "b.npz=inner:-1e-4"], "WIDTH must be"),
+        (["--fault-of", "b.npz=inner@3"], "@HOUR places an outer-race fault, not inner"),
+        (["--fault-of", "b.npz=outer@13"], "HOUR must be a clock hour in [0, 12]"),
+        (["--fault-of", "b.npz=outer@x:1e-4"], "HOUR must be a clock hour in [0, 12]"),
+        (["--fault-clock", "3"], "--fault-clock are for one recording without --fault-of"),
         (["--fault-of", "b.npz"], "FILE=KIND"),
         (["--fault-of", "b.npz=inner", "--fault-of", "b.npz=outer"], "given twice"),
         (["--fit-fault-width"], "needs a --fault-of"),

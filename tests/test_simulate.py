@@ -2,8 +2,8 @@
 rolling-element BSF ablation, slip, reproducibility, gradients, vmap, and a scipy
 reference integrator.
 
-One vmapped program simulates the six 1-s cases used by several tests (fault kind,
-depth ablation and slip are runtime values, so they share one compilation)."""
+One vmapped program simulates the seven 1-s cases used by several tests (fault kind,
+its position, depth ablation and slip are runtime values, so they share one compilation)."""
 
 import dataclasses
 
@@ -28,13 +28,16 @@ from jaxgear._sim.simulate import (
 
 FS = 48000.0
 BAND = (3500.0, 6500.0)  # around the drive-end sensor resonance (5 kHz [A])
-CASES = ["none", "outer", "inner", "ball", "ball_equal", "none_noslip"]
+CASES = ["none", "outer", "inner", "ball", "ball_equal", "none_noslip", "outer_12"]
 FAULT_LINES = ("bpfo", "bpfi", "bsf", "2xbsf")  # FTF is the cage modulation, reported apart
 
 
 def _case(base, name):
     kind = name.split("_")[0]
-    f = jg.fault(kind, jg.DEFAULT_FAULT_WIDTH.get(kind, 0.0), equal_depths=name == "ball_equal")
+    angle = jg.clock_angle(12) if name == "outer_12" else None  # the top: no load there
+    f = jg.fault(
+        kind, jg.DEFAULT_FAULT_WIDTH.get(kind, 0.0), angle=angle, equal_depths=name == "ball_equal"
+    )
     rig = jg.with_fault(base, "de", f)
     if name == "none_noslip":
         rig = eqx.tree_at(lambda r: r.blocks["de"].slip_fraction, rig, 0.0)
@@ -88,6 +91,23 @@ def test_healthy_shows_no_strong_bearing_line(batch):
     signals, freqs = batch
     levels = _levels(signals["none"], freqs)
     assert all(db < 15.0 for db, _ in levels.values()), levels
+
+
+def test_an_outer_race_fault_outside_the_load_zone_strikes_no_ball(batch):
+    """CWRU's 12 o'clock outer-race slot (`jaxgear.clock_angle(12)`, the top of a bearing
+    whose load zone gravity puts at the bottom): no ball is loaded where the slot is, so
+    no impact; its BPFO line stays far below the 6 o'clock slot's and the band's
+    kurtosis that of the healthy bearing."""
+    signals, freqs = batch
+    f, s6 = _ses(signals["outer"])
+    _, s12 = _ses(signals["outer_12"])
+    k = int(np.argmin(np.abs(np.asarray(f) - freqs["bpfo"])))
+    near = slice(k - 1, k + 2)
+    drop = 10 * np.log10(np.asarray(s6)[near].max() / np.asarray(s12)[near].max())
+    assert drop >= 20.0, drop  # measured: 124 dB (no contact ever meets the slot)
+    assert _levels(signals["outer_12"], freqs)["bpfo"][0] < 10.0
+    k12, k_none = _band_kurtosis(signals["outer_12"]), _band_kurtosis(signals["none"])
+    assert k12 == pytest.approx(k_none, rel=0.15)
 
 
 def test_bsf_line_comes_from_unequal_race_depths(batch):

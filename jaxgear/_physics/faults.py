@@ -146,6 +146,23 @@ class LocalizedFault(eqx.Module):
     )
 
 
+def clock_angle(hour: float) -> float:
+    """The outer-race fault angle [rad] of a clock position, CWRU's convention for its
+    outer-race faults: 6 o'clock is the bottom (-pi/2, the centre of a gravity-loaded
+    bearing's load zone), 3 o'clock the +x side (0), 12 o'clock the top (pi/2, opposite
+    the load zone); angle = pi/2 - hour * pi/6 wrapped to [-pi, pi), as
+    `LocalizedFault.angle` counts it (from +x towards +y).
+
+    Args:
+        hour: the clock position, a number in [0, 12] (fractions allowed: 4.5).
+    """
+    ok = isinstance(hour, (int, float, np.integer, np.floating)) and not isinstance(hour, bool)
+    if not (ok and math.isfinite(hour) and 0 <= hour <= 12):
+        raise ParameterError(f"a fault clock position is an hour in [0, 12], got {hour!r}")
+    angle = np.pi / 2 - float(hour) * np.pi / 6
+    return float((angle + np.pi) % (2 * np.pi) - np.pi)  # in [-pi, pi)
+
+
 def fault(
     kind: str = "none",
     width: float = 0.0,

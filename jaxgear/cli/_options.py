@@ -1,6 +1,6 @@
 """What every ``jaxgear`` subcommand shares: the parser class, the message line and the
 rig options (``--rig``, ``--config``, ``--set``, ``--fault``, ``--fault-width-mm``,
-``--bearing``, ``--shaft-hz``) with the one function that turns them into a rig.
+``--fault-clock``, ``--bearing``, ``--shaft-hz``) with the one function that turns them into a rig.
 
 Public as `jaxgear.cli.Parser`, `say`, `add_rig_options` and `build_rig`, so that a
 subcommand defined elsewhere (``jaxgear fit``, in `identification`) takes the same
@@ -105,6 +105,15 @@ def add_rig_options(p: argparse.ArgumentParser, *, fault: str, rig_help: str | N
         "0.5 mm for a ball)",
     )
     p.add_argument(
+        "--fault-clock",
+        type=float,
+        default=None,
+        metavar="HOUR",
+        help="outer-race fault position as CWRU gives it, an hour in [0, 12] seen along "
+        "the shaft: 6 the bottom, 3 the +x side, 12 the top (jaxgear.clock_angle; a "
+        "gravity-loaded bearing's load zone is at 6); default the centre of the load zone",
+    )
+    p.add_argument(
         "--bearing",
         help="catalogue bearing for the sensor's block (e.g. skf6205; default the rig's)",
     )
@@ -119,8 +128,9 @@ def add_rig_options(p: argparse.ArgumentParser, *, fault: str, rig_help: str | N
 def build_rig(a: argparse.Namespace):
     """The rig the rig options of ``a`` describe, and its sensor block: ``--config`` (or
     ``--rig``), then ``--bearing``, ``--shaft-hz``, the fault (``--fault``,
-    ``--fault-width-mm``; its roughness seed ``a.seed`` when present; in the sensor's
-    bearing, or in ``a.fault_block`` when a caller sets it) and ``--set``."""
+    ``--fault-width-mm``, ``--fault-clock``; its roughness seed ``a.seed`` when present;
+    in the sensor's bearing, or in ``a.fault_block`` when a caller sets it) and
+    ``--set``."""
     import equinox as eqx
 
     import jaxgear as jg
@@ -137,6 +147,14 @@ def build_rig(a: argparse.Namespace):
     check_number(seed, "--seed", low=0, strict=False, integer=True, high=2**63 - 2)
     if a.fault == "none" and a.fault_width_mm is not None:
         raise jg.ParameterError("--fault-width-mm needs a fault: --fault is none")
+    clock = getattr(a, "fault_clock", None)
+    if clock is not None:
+        if KIND_TABLE[a.fault].race != "outer":
+            raise jg.ParameterError(
+                f"--fault-clock places an outer-race fault; --fault is {a.fault} "
+                "(an inner-race or ball fault turns with its ring or ball)"
+            )
+        check_number(clock, "--fault-clock (an hour)", low=0, strict=False, high=12)
     if a.config:
         try:
             with open(a.config, encoding="utf-8") as fh:
@@ -163,8 +181,11 @@ def build_rig(a: argparse.Namespace):
         kind = KIND_TABLE[a.fault]
         width = kind.default_width(rig.blocks[at].geometry)
         width = a.fault_width_mm * 1e-3 if a.fault_width_mm is not None else width
-        # an outer-race fault sits at the centre of the load zone, as in the CWRU @6 records
-        angle = jg.load_zone_angle(rig, at) if kind.race == "outer" else None
+        # an outer-race fault sits where --fault-clock puts it, else at the centre of the
+        # load zone (as in the CWRU @6 records)
+        angle = None
+        if kind.race == "outer":
+            angle = jg.load_zone_angle(rig, at) if clock is None else jg.clock_angle(clock)
         rig = jg.with_fault(rig, at, jg.fault(a.fault, width, angle=angle, seed=seed))
     for text in a.set:
         rig = set_path(rig, *parse_assignment(text))
