@@ -552,15 +552,18 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults, out_rig, po
                     measured=a.measured[k],
                     fs=recs[k].fs,
                     band=list(targets[k][0].band),
-                    fault=None if k not in faults else faults[k][0],
+                    fault=_fault_entry(rigs[k]),
                 )
+        else:
+            rep["fault"] = _fault_entry(rig)
         tmp = _tmp_name(a.report)
         written.append((tmp, a.report))
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(rep, fh, indent=1, allow_nan=False)
-    if a.plot:
+    if a.plot:  # the first recording's first channel, where the fit read it
         t0 = time.perf_counter()
-        plan, dt = jg.make_plan(a.duration, rec.fs, channels=(rig.sensor,))
+        dof = target.channel or rig.sensor
+        plan, dt = jg.make_plan(a.duration, rec.fs, channels=(dof,))
         keys = jax.random.split(jax.random.key(a.seed + 12345), a.seeds)
         run = eqx.filter_jit(jg.trajectory)
         sims = []
@@ -578,9 +581,31 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults, out_rig, po
             tmp,
             band=target.band,
             nperseg=target.nperseg[0],
-            title=f"{rig.name} fitted to {os.path.basename(a.measured[0])}",
+            title=f"{rig.name} fitted to {os.path.basename(a.measured[0])} ({dof})",
         )
         say(f"jaxgear: plotted ({time.perf_counter() - t0:.0f} s)")
+
+
+def _fault_entry(rig) -> dict | None:
+    """The report's ``fault``: the rig's known fault (kind, block, slot width [m], angle
+    [rad]; for an outer race also its clock hour, `jaxgear.clock_angle`'s inverse), or
+    None for a healthy rig."""
+    import numpy as np
+
+    from jaxgear import KIND_TABLE
+
+    names = {k.code: name for name, k in KIND_TABLE.items()}
+    for block, b in rig.blocks.items():
+        code = int(np.ravel(b.fault.kind)[0])
+        if code:
+            angle = float(np.ravel(b.fault.angle)[0])
+            entry = {"kind": names[code], "block": block,
+                     "width_m": float(np.ravel(b.fault.width)[0]), "angle_rad": angle}  # fmt: skip
+            if KIND_TABLE[names[code]].race == "outer":
+                hour = round(float((3 - angle * 6 / np.pi) % 12), 3)
+                entry["clock_hour"] = hour if 0 < hour < 12 else 12.0  # CWRU's "12", not 0
+            return entry
+    return None
 
 
 def _channel_dof(rig, channel: str | None, n_channels: int) -> str | None:

@@ -841,6 +841,7 @@ def test_fit_cli_puts_an_outer_race_fault_at_the_records_clock_position(
     centre of the load zone, as before. It was always put at the centre of the load zone,
     where a 3 or 12 o'clock slot is not."""
     import identification._excite as ex
+    from identification._cli import _fault_entry
 
     class Reached(Exception):
         pass
@@ -849,6 +850,7 @@ def test_fit_cli_puts_an_outer_race_fault_at_the_records_clock_position(
 
     def fake_fit(rig, target, space=None, **kw):
         seen["angle"] = float(np.ravel(rig.blocks["de"].fault.angle)[0])
+        seen["entry"] = _fault_entry(rig)  # the report's "fault"
         raise Reached
 
     monkeypatch.chdir(tmp_path)
@@ -859,19 +861,21 @@ def test_fit_cli_puts_an_outer_race_fault_at_the_records_clock_position(
     rec = jg.load_recording(src, channel="DE")
     np.savez(tmp_path / "plain.npz", accel=rec.accel, fs=rec.fs, shaft_hz=rec.shaft_hz)
     zone = jg.load_zone_angle(jg.rig("cwru"), "de")
-    cases = [
-        (str(src), "outer", 0.0, "3 o'clock"),
-        ("148.mat", "outer", 0.0, "3 o'clock"),
-        ("148.mat", "outer@6", -np.pi / 2, None),
-        ("148.mat", "outer@12:0.3e-3", np.pi / 2, None),
-        ("plain.npz", "outer", zone, None),
+    cases = [  # file, fault, its angle, its clock hour in the report, the stderr note
+        (str(src), "outer", 0.0, 3.0, "3 o'clock"),
+        ("148.mat", "outer", 0.0, 3.0, "3 o'clock"),
+        ("148.mat", "outer@6", -np.pi / 2, 6.0, None),
+        ("148.mat", "outer@12:0.3e-3", np.pi / 2, 12.0, None),
+        ("plain.npz", "outer", zone, pytest.approx(6.0, abs=0.05), None),
     ]
-    for name, spec, angle, note in cases:
+    for name, spec, angle, hour, note in cases:
         argv = ["fit", name, "--rig", "cwru", "--fault-of", f"{name}={spec}", "--out", "f.toml"]
         with pytest.raises(Reached):
             _cli(argv)
         err = capsys.readouterr().err
         assert seen["angle"] == pytest.approx(angle, abs=1e-9), (name, spec)
+        assert seen["entry"]["kind"] == "outer" and seen["entry"]["block"] == "de"
+        assert seen["entry"]["clock_hour"] == hour, (name, spec, seen["entry"])
         assert (note in err) if note else ("o'clock" not in err), (name, spec, err)
     # one recording, --fault and --fault-clock: the same rule
     with pytest.raises(Reached):
