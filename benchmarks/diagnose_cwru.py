@@ -49,13 +49,7 @@ def label(name: str) -> dict | None:
         return {"dataset": "mfpt", "end": "-", "fault": (m[1] or "none").lower(),
                 "position": None, "size_in": None, "load_hp": None,
                 "record": name.removesuffix(".mat")}  # fmt: skip
-    info = jg.diagnostics.cwru_record_from_name(name)
-    if info is None:
-        try:  # CWRU's own download names: <record>.mat, labelled by the catalogue
-            info = jg.cwru_record(name)
-        except jg.ParameterError:
-            info = None
-    return catalogue_label(info)
+    return catalogue_label(jg.diagnostics.cwru_label(name))  # archive or download name
 
 
 def catalogue_label(info) -> dict | None:

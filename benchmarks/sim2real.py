@@ -76,7 +76,6 @@ import scipy.signal
 CLASSES = ("none", "outer", "inner", "ball")
 FS = 12000.0  # feature rate [Hz]: every record and every simulated signal is at (or brought to) it
 #: CWRU nominal speed by motor load [hp] (data README; the Bearing Data Center tables)
-CWRU_RPM = {0: 1797.0, 1: 1772.0, 2: 1750.0, 3: 1730.0}  # = jaxgear.diagnostics.CWRU_LOAD_RPM
 #: the bearing of each end of the CWRU motor (data README), and its accelerometer
 END_BEARING = {"de": ("skf6205", "DE"), "fe": ("skf6203", "FE")}
 GAIN_RANGE = (0.5, 2.0)  # sensor gain drawn per simulated piece (log-uniform)
@@ -110,13 +109,7 @@ def parse_cwru_name(name: str) -> dict:
     """
     import jaxgear as jg
 
-    base = pathlib.Path(name).name
-    info = jg.diagnostics.cwru_record_from_name(base)
-    if info is None:
-        try:  # CWRU's own download names (105.mat): the catalogue's label
-            info = jg.cwru_record(base)
-        except jg.ParameterError:
-            info = None
+    info = jg.diagnostics.cwru_label(pathlib.Path(name).name)
     if info is None:
         raise ValueError(f"not a CWRU record name: {name!r}")
     return catalogue_info(info)
@@ -165,7 +158,7 @@ def measured_pieces(records: pathlib.Path, piece_s: float):
         geometry, channel = END_BEARING[info["bearing"]]
         rec = jg.load_recording(path, channel=channel)
         x = to_feature_rate(rec.accel, rec.fs)
-        shaft = rec.shaft_hz or CWRU_RPM[info["load_hp"]] / 60.0
+        shaft = rec.shaft_hz or jg.diagnostics.CWRU_LOAD_RPM[info["load_hp"]] / 60.0
         out.append((path.name, info, pieces(x, int(round(piece_s * FS))), geometry, shaft))
     return out
 

@@ -115,6 +115,11 @@ def test_cwru_download_names_are_labelled_and_read_on_the_faulted_bearing(data_d
     renamed = tmp_path / "12k_Drive_End_IR007_1_105.mat"  # a name the table contradicts
     renamed.write_bytes((src / "12k_Drive_End_IR007_0_105.mat").read_bytes())
     assert any("not looked up in the CWRU catalogue" in n for n in load(renamed).meta["notes"])
+    # the label a name gives, the benchmarks' one rule: the archive name as it stands (1 hp
+    # here, though the table says record 105 is at 0 hp), else the catalogue's
+    assert jg.diagnostics.cwru_label(renamed.name).load_hp == 1
+    assert jg.diagnostics.cwru_label("X056_DE_time").record == 3001  # an alias variable
+    assert jg.diagnostics.cwru_label("B007_0.mat") is None
 
 
 def test_diagnose_reads_a_download_name_with_its_bearing(data_dir, tmp_path, capsys):

@@ -8,6 +8,7 @@ from ._cwru import CWRU_ALIASES as CWRU_ALIASES
 from ._cwru import CWRU_LOAD_RPM as CWRU_LOAD_RPM
 from ._cwru import CWRU_RECORDS as CWRU_RECORDS
 from ._cwru import CWRURecord as CWRURecord
+from ._cwru import cwru_label as cwru_label
 from ._cwru import cwru_record as cwru_record
 from ._cwru import cwru_record_from_name as cwru_record_from_name
 from ._evidence import family_evidence as family_evidence

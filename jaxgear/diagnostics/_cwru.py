@@ -216,3 +216,12 @@ def cwru_record(name) -> CWRURecord | None:
             f"{rec.record} is {rec.label} ({rec.fs / 1e3:g} kHz)"
         )
     return rec
+
+
+def cwru_label(name) -> CWRURecord | None:
+    """The label a CWRU file's name gives it, as a benchmark labels its records: an
+    archive name read as it stands (`cwru_record_from_name`; the name is the label even
+    where the table differs), else the catalogue's entry for a download name, a number or
+    a variable name (`cwru_record`); None for a name of neither kind."""
+    info = cwru_record_from_name(name)
+    return info if info is not None else cwru_record(name)  # no archive form: no conflict
