@@ -668,7 +668,8 @@ slip_seed = { dist = "integers", low = 0, high = 1000000 }  # default: 0..2**31-
 #                           # override the base's, or give a dist of its own
 #
 # Other fault fields (fault.FIELD or fault.BLOCK.FIELD): depth [m] (0.5 mm),
-# angle [rad] (unset: an outer-race fault sits at the centre of the load zone),
+# angle [rad] (unset: an outer-race fault sits at the centre of the load zone;
+# CWRU's 3 / 6 / 12 o'clock are 0 / -1.5708 / 1.5708: jaxgear.clock_angle),
 # ball (0), edge (0.2), equal_depths (false), seed (an extended fault's roughness;
 # default: the sample's slip_seed). Distributions: uniform, loguniform, normal
 # (mean, std, optional low/high truncation), choice (values, optional p), integers.
