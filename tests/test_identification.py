@@ -771,91 +771,74 @@ def test_the_default_start_reads_a_fault_width_a_stack_of_one():
     assert np.allclose(space.values(theta), [float(healthy.blocks["de"].res_k), 0.1778e-3])
 
 
-def test_fit_cli_fits_a_fault_width_from_one_record(data_dir, tmp_path, monkeypatch):
-    """--fit-fault-width on a single fault record (issue 14: the slot width from a fault
-    record): its default paths are one record's, without @k (they were a list's,
-    'operating.force_psd@0', refused before the fit started)."""
-    import identification._excite as ex
+class FitReached(Exception):
+    """Raised by `stopped_fit`'s stand-in for `identification.fit`."""
 
-    class Reached(Exception):
-        pass
+
+@pytest.fixture
+def stopped_fit(tmp_path, monkeypatch):
+    """`jaxgear fit` run up to the fit itself, in ``tmp_path``: the excitation calibration
+    is skipped and the fit replaced by a stand-in that records what it was given (the
+    returned dict: ``rig``, ``target``, ``space``) and raises `FitReached`."""
+    import identification._excite as ex
 
     seen = {}
 
     def fake_fit(rig, target, space=None, **kw):
-        seen["paths"] = space.paths
-        raise Reached
+        seen.update(rig=rig, target=target, space=space)
+        raise FitReached
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(ex, "calibrate_excitation", lambda rig, *a, **k: rig)
     monkeypatch.setattr(idf, "fit", fake_fit)
+    return seen
+
+
+def test_fit_cli_fits_a_fault_width_from_one_record(data_dir, stopped_fit):
+    """--fit-fault-width on a single fault record (issue 14: the slot width from a fault
+    record): its default paths are one record's, without @k (they were a list's,
+    'operating.force_psd@0', refused before the fit started)."""
     rec = str(data_dir / "cwru" / "12k_Drive_End_OR007@6_0_130.mat")
     argv = ["fit", rec, "--fault-of", f"{rec}=outer:0.1778e-3", "--fit-fault-width",
             "--out", "f.toml", "--quiet"]  # fmt: skip
-    with pytest.raises(Reached):
+    with pytest.raises(FitReached):
         _cli(argv)
-    assert "blocks.de.fault.width" in seen["paths"]
-    assert "operating.force_psd" in seen["paths"] and not any("@" in p for p in seen["paths"])
+    paths = stopped_fit["space"].paths
+    assert "blocks.de.fault.width" in paths
+    assert "operating.force_psd" in paths and not any("@" in p for p in paths)
 
 
 def test_fit_cli_reads_a_lone_fe_channel_at_fe_and_puts_a_fan_end_fault_there(
-    data_dir, tmp_path, monkeypatch
+    data_dir, tmp_path, stopped_fit
 ):
     """`--channel FE` alone is matched at the fan-end sensor (it was compared with the
     rig's sensor, the drive end's), and a fan-end record's known fault sits in the
     fan-end bearing (it was put in the drive end's SKF 6205), under the record's
     archive name or CWRU's own number."""
-    import identification._excite as ex
-
-    class Reached(Exception):
-        pass
-
-    seen = {}
-
-    def fake_fit(rig, target, space=None, **kw):
-        seen.update(channel=target.channel, rig=rig, paths=space.paths)
-        raise Reached
-
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(ex, "calibrate_excitation", lambda rig, *a, **k: rig)
-    monkeypatch.setattr(idf, "fit", fake_fit)
+    seen = stopped_fit
     src = data_dir / "cwru" / "12k_Fan_End_IR007_0_278.mat"
     (tmp_path / "278.mat").write_bytes(src.read_bytes())
     for name in (str(src), "278.mat"):
         argv = ["fit", name, "--channel", "FE", "--fault-of", f"{name}=inner",
                 "--fit-fault-width", "--out", "f.toml", "--quiet"]  # fmt: skip
-        with pytest.raises(Reached):
+        with pytest.raises(FitReached):
             _cli(argv)
-        assert seen["channel"] == "fe.res_y", name
+        assert seen["target"].channel == "fe.res_y", name
         kinds = {b: int(np.ravel(blk.fault.kind)[0]) for b, blk in seen["rig"].blocks.items()}
         assert kinds == {"de": 0, "fe": 2}, (name, kinds)
-        assert "blocks.fe.fault.width" in seen["paths"]
+        assert "blocks.fe.fault.width" in seen["space"].paths
 
 
 def test_fit_cli_puts_an_outer_race_fault_at_the_records_clock_position(
-    data_dir, tmp_path, monkeypatch, capsys
+    data_dir, tmp_path, stopped_fit, capsys
 ):
     """A catalogued CWRU outer-race record's fault sits at its own clock position (148:
     3 o'clock, `jaxgear.clock_angle(3)` = 0), under its archive name or CWRU's number, said
     on stderr; `@HOUR` overrides it (@6: the bottom), and a plain recording's goes to the
     centre of the load zone, as before. It was always put at the centre of the load zone,
     where a 3 or 12 o'clock slot is not."""
-    import identification._excite as ex
     from identification._cli import _fault_entry
 
-    class Reached(Exception):
-        pass
-
-    seen = {}
-
-    def fake_fit(rig, target, space=None, **kw):
-        seen["angle"] = float(np.ravel(rig.blocks["de"].fault.angle)[0])
-        seen["entry"] = _fault_entry(rig)  # the report's "fault"
-        raise Reached
-
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(ex, "calibrate_excitation", lambda rig, *a, **k: rig)
-    monkeypatch.setattr(idf, "fit", fake_fit)
     src = data_dir / "cwru" / "48k_Drive_End_OR007@3_0_148.mat"
     (tmp_path / "148.mat").write_bytes(src.read_bytes())
     rec = jg.load_recording(src, channel="DE")
@@ -870,17 +853,19 @@ def test_fit_cli_puts_an_outer_race_fault_at_the_records_clock_position(
     ]
     for name, spec, angle, hour, note in cases:
         argv = ["fit", name, "--rig", "cwru", "--fault-of", f"{name}={spec}", "--out", "f.toml"]
-        with pytest.raises(Reached):
+        with pytest.raises(FitReached):
             _cli(argv)
         err = capsys.readouterr().err
-        assert seen["angle"] == pytest.approx(angle, abs=1e-9), (name, spec)
-        assert seen["entry"]["kind"] == "outer" and seen["entry"]["block"] == "de"
-        assert seen["entry"]["clock_hour"] == hour, (name, spec, seen["entry"])
+        fault = stopped_fit["rig"].blocks["de"].fault
+        assert float(np.ravel(fault.angle)[0]) == pytest.approx(angle, abs=1e-9), (name, spec)
+        entry = _fault_entry(stopped_fit["rig"])  # the report's "fault"
+        assert entry["kind"] == "outer" and entry["block"] == "de"
+        assert entry["clock_hour"] == hour, (name, spec, entry)
         assert (note in err) if note else ("o'clock" not in err), (name, spec, err)
     # one recording, --fault and --fault-clock: the same rule
-    with pytest.raises(Reached):
+    with pytest.raises(FitReached):
         _cli(["fit", "148.mat", "--fault", "outer", "--fault-clock", "12", "--out", "f.toml"])
-    assert seen["angle"] == pytest.approx(np.pi / 2, abs=1e-9)
+    assert _fault_entry(stopped_fit["rig"])["angle_rad"] == pytest.approx(np.pi / 2, abs=1e-9)
 
 
 def test_fit_cli_checks_the_level_path_before_the_calibration(data_dir, tmp_path, monkeypatch):
