@@ -81,6 +81,7 @@ from ._sim.simulate import load_zone_angle as load_zone_angle
 from ._sim.simulate import make_plan as make_plan
 from ._sim.simulate import simulate as simulate
 from ._sim.simulate import static_equilibrium as static_equilibrium
+from ._sim.simulate import static_load_share as static_load_share
 from ._sim.simulate import trajectory as trajectory
 from ._sim.simulate import vector_field as vector_field
 from ._sim.solver import RK4 as RK4

@@ -125,6 +125,38 @@ def test_unknown_fault_is_rejected_by_argparse(capsys):
     assert e.value.code == 2
 
 
+def test_an_outer_race_fault_outside_the_load_zone_is_warned_of(capsys):
+    """`--fault-clock` where the rig's balls carry (almost) no static load warns that the
+    fault will make almost no impacts (the CWRU rig, clearance 0 [A], loaded by its
+    weight: its load zone spans 3 to 9 o'clock through 6); inside the zone, no warning.
+    `jaxgear.static_load_share`: 1 at the zone's centre, falling off either side, 0 at and
+    beyond 90 deg with no clearance, still positive at 90 deg with the UNSW rig's
+    preload (clearance -3 um: a zone wider than half the race)."""
+    import argparse
+
+    from jaxgear.cli import build_rig
+
+    def rig_options(clock):
+        return argparse.Namespace(rig="cwru", config=None, set=[], fault="outer",
+                                  fault_width_mm=None, fault_clock=clock, bearing=None,
+                                  shaft_hz=None)  # fmt: skip
+
+    for clock, warned in ((3, True), (12, True), (4.5, False), (6, False), (None, False)):
+        rig, block = build_rig(rig_options(clock))
+        err = capsys.readouterr().err
+        assert ("makes almost no impacts" in err) == warned, (clock, err)
+        if clock is not None:
+            assert float(np.ravel(rig.blocks[block].fault.angle)[0]) == jg.clock_angle(clock)
+    cwru, unsw = jg.rig("cwru"), jg.rig("unsw")
+    centre = jg.load_zone_angle(cwru, "de")
+    shares = [jg.static_load_share(cwru, "de", centre + np.radians(a)) for a in (0, 30, 60, 89)]
+    assert shares[0] == pytest.approx(1.0) and all(np.diff(shares) < 0) and shares[-1] > 0
+    assert jg.static_load_share(cwru, "de", centre + np.pi / 2) < 1e-6
+    assert jg.static_load_share(cwru, "de", jg.clock_angle(12)) == 0.0
+    zone = jg.load_zone_angle(unsw, "out_a")
+    assert 0.01 < jg.static_load_share(unsw, "out_a", zone + np.pi / 2) < 0.2
+
+
 def test_dofs_table():
     assert main(["dofs", "--rig", "cwru"]) == 0
 

@@ -370,3 +370,14 @@ def load_zone_angle(rig: Rig, block: str) -> float:
 
     q, _ = static_equilibrium(rig)
     return float(load_zone_direction(rig, q, block))
+
+
+def static_load_share(rig: Rig, block: str, angle: float) -> float:
+    """Static load of a ball of bearing ``block`` at ``angle`` [rad] (as
+    `LocalizedFault.angle` counts it; `jaxgear.clock_angle` for CWRU's clock hours), as a
+    share of the most loaded ball's: 1 at the centre of the load zone, 0 outside it. An
+    outer-race fault where it is 0 meets no loaded ball and makes no impacts."""
+    from .load_zone import static_load_share as share
+
+    q, _ = static_equilibrium(rig)
+    return float(share(rig, q, block, angle))

@@ -10,6 +10,7 @@ options with the same meaning.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import sys
@@ -37,6 +38,10 @@ def say(msg: str) -> None:
     """One progress or note line on stderr (stdout carries results only)."""
     print(msg, file=sys.stderr, flush=True)
 
+
+#: an outer-race fault placed where balls carry less than this share of the most loaded
+#: ball's static load (`jaxgear.static_load_share`) is warned of: it makes almost no impacts
+LOADED_SHARE = 0.1
 
 #: recording formats of unnamed columns (the first is read): nothing for --channel to pick
 PLAIN_ARRAYS = (".npy", ".csv", ".wav")
@@ -186,6 +191,13 @@ def build_rig(a: argparse.Namespace):
         angle = None
         if kind.race == "outer":
             angle = jg.load_zone_angle(rig, at) if clock is None else jg.clock_angle(clock)
+            share = jg.static_load_share(rig, at, angle)
+            if share < LOADED_SHARE:
+                centre = (3 - jg.load_zone_angle(rig, at) * 6 / math.pi) % 12 or 12
+                say(f"jaxgear: warning: an outer-race fault at {clock:g} o'clock meets balls "
+                    f"carrying {100 * share:.0f} % of the most loaded ball's static load on "
+                    f"this rig (its load zone is centred at {centre:.1f} o'clock): it makes "
+                    "almost no impacts")  # fmt: skip
         rig = jg.with_fault(rig, at, jg.fault(a.fault, width, angle=angle, seed=seed))
     for text in a.set:
         rig = set_path(rig, *parse_assignment(text))
