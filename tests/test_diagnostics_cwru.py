@@ -127,3 +127,38 @@ def test_speed_refinement_keeps_the_nominal_when_the_best_comb_is_an_end():
     inside = sum(np.sin(2 * np.pi * h * 29.99 * t) for h in range(1, 6))
     found = estimate_shaft_speed(inside + rng.normal(size=t.size), 12000.0, 29.95)
     assert found == pytest.approx(29.99, abs=0.015)
+
+
+def test_an_unmodulated_bpfi_comb_is_no_inner_race_fault():
+    """A series at BPFI with no once-a-turn modulation (a constant-amplitude impact train
+    of another source) reads none; the same series modulated at the shaft speed, as a
+    defect turning through the load zone is, reads inner. Before the inner verdict
+    needed its shaft sideband at `SIDEBAND_DB`, the first read inner. (Beside such an
+    unmodulated comb the sideband search finds 0-10 dB of noise: 30 draws, 2-6x noise.)"""
+    from jaxgear.diagnostics._verdict import SIDEBAND_DB
+
+    g = jg.bearing("skf6205")
+    bpfi = float(jg.fault_frequencies(g, SHAFT).as_dict()["bpfi"])
+    rng = np.random.default_rng(100)
+    flat = impact_series(FS, N, bpfi, lambda k, t: 1.0, rng, jitter=0.0005)
+    flat = flat + 4.0 * np.std(flat) * rng.normal(size=N)
+    d = diagnose(flat, FS, g, SHAFT, estimate_speed=False)
+    ev = d.evidence["inner"]
+    assert ev["fundamental"] >= 20 and ev["sidebands"] < SIDEBAND_DB and d.scores["inner"] >= 10
+    assert d.verdict == "none", (d.scores, ev)
+    turn = impact_series(FS, N, bpfi, lambda k, t: 1 + 0.5 * np.cos(2 * np.pi * SHAFT * t), rng)
+    turn = turn + 4.0 * np.std(turn) * rng.normal(size=N)
+    d = diagnose(turn, FS, g, SHAFT, estimate_speed=False)
+    assert d.verdict == "inner" and d.evidence["inner"]["sidebands"] >= 15, d.evidence["inner"]
+
+
+def test_the_healthy_record_at_12_khz_reads_none(data_dir):
+    """The data README's 12 kHz healthy reference, record 97 decimated by 4 with an
+    anti-alias filter (helper-38's audit): none. Its 2.25-3 kHz band carries a BPFI comb
+    of 11-15 dB with shaft sidebands of 5 dB, and read inner (weak, 5.2 dB margin)."""
+    import scipy.signal
+
+    rec = load(data_dir / "cwru" / "normal_0_97.mat", channel="DE")
+    x = scipy.signal.decimate(rec.accel, 4, ftype="fir")
+    d = diagnose(x, 12000.0, "skf6205", rec.shaft_hz)
+    assert d.verdict == "none", (d.scores, d.evidence)

@@ -252,7 +252,7 @@ def diagnose_orders(
         orders, ses = order_envelope_spectrum(y, fs, angle, b, max_order=max_order)
         lines = measure(orders * f_ref, ses, ff, ff["shaft"])
         scores = family_scores(lines)
-        return (lines, scores, *_decide(scores), float(orders[1] - orders[0]))  # 1 / revs
+        return (lines, scores, *_decide(scores, lines), float(orders[1] - orders[0]))  # 1 / revs
 
     route, b, kurt, (lines, scores, verdict, margin, res), tried = search_bands(
         x, fs, routes, band, max_level, min_bw, score

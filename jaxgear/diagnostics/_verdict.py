@@ -60,6 +60,16 @@ first three lines to beat the same sidebands at 0.6-1.6x shaft spacing removes t
 shaft sidebands are not distinguishable from its other lines, so the fallback fixes no
 record that it can defend.
 
+Inner-race verdicts need the load zone's modulation (2026-12-25, `modulated`): a BPFI
+comb whose better shaft sideband stands below `SIDEBAND_DB` is no verdict. Record 97
+decimated to 12 kHz (the data README's 12 kHz healthy reference) read inner, weak: a
+BPFI comb of 11-15 dB in 2.25-3 kHz with 5.2 dB sidebands, gone from the random part
+(``confirm``), i.e. discrete. Every right inner verdict on the shared records has
+sidebands of 23-35 dB (the wrong-family 302 12.3); on 30 synthetic unmodulated BPFI
+impact trains (2-6x noise) the sideband search found 0.4-10.0 dB, hence 10 dB, not
+`COMB_MIN_DB`. On the shared records: no whole record changes; 3 wrong inner readings of
+quarters and 1-s pieces (197, 226) become none, no right one is lost (40/68, 62/170).
+
 Measured and left out (2026-12-21): the significance as a second way to a verdict. A
 band whose leader scores below `VERDICT_DB` but at least `COMB_MIN_DB`, leads by
 `MIN_MARGIN_DB` and beats every off-kinematic null comb (`null_combs`' ``excess_db`` >
@@ -113,6 +123,9 @@ ALL_ROUTES = ("raw", "cpw", "drs")  # drs: discrete/random separation (`_separat
 MIN_DURATION = 0.5  # s: SES bins of 2 Hz or finer, so each line's +-10 Hz has >= 7 bins
 MIN_SAMPLES = 2048  # the kurtogram's narrowest bands (fs/128) hold >= 16 samples
 MIN_BAND_HZ = 600.0  # narrowest envelope band the kurtogram may choose
+#: an inner-race verdict's shaft sideband must stand this high [dB]: beside an unmodulated
+#: comb, the sideband search finds up to 10 dB of noise (module notes)
+SIDEBAND_DB = 10.0
 
 
 def check_record(x, fs: float, geometry: BearingGeometry, shaft_hz: float) -> None:
@@ -191,10 +204,26 @@ class Diagnosis:
         return dataclasses.asdict(self)
 
 
-def _decide(scores: dict) -> tuple[str, float]:
+def _decide(scores: dict, lines: dict | None = None) -> tuple[str, float]:
+    """The verdict and margin of family ``scores``: the best family at `VERDICT_DB` and
+    `MIN_MARGIN_DB` ahead of the next; with the SES ``lines``, an inner-race lead also
+    needs its shaft-rate sideband (`modulated`), else ``none``."""
     ranked = sorted(scores, key=scores.get, reverse=True)
     top, margin = scores[ranked[0]], round(scores[ranked[0]] - scores[ranked[1]], 2)
-    return (ranked[0] if top >= VERDICT_DB and margin >= MIN_MARGIN_DB else "none"), margin
+    ok = top >= VERDICT_DB and margin >= MIN_MARGIN_DB
+    if ok and lines is not None and ranked[0] == "inner":
+        ok = modulated(family_evidence(lines)["inner"])
+    return (ranked[0] if ok else "none"), margin
+
+
+def modulated(inner_evidence: dict) -> bool:
+    """Whether an inner-race series carries the load zone's once-a-turn modulation: its
+    better shaft-rate sideband (``sidebands`` of `family_evidence`) at least `SIDEBAND_DB`
+    above the SES floor. An inner-race defect turns with the shaft through the load zone
+    of a radially loaded bearing, so its impacts are modulated at the shaft speed
+    (Randall & Antoni 2011, sec. 2); a BPFI-spaced comb without that modulation is not
+    read as one (module notes: measured)."""
+    return inner_evidence["sidebands"] >= SIDEBAND_DB
 
 
 def score_lines(
@@ -205,7 +234,7 @@ def score_lines(
     ff = {k: float(v) for k, v in fault_frequencies(geometry, shaft_hz).as_dict().items()}
     lines = measure(np.asarray(f), np.asarray(s), ff, float(shaft_hz))
     scores = family_scores(lines)
-    return (lines, scores, *_decide(scores))
+    return (lines, scores, *_decide(scores, lines))
 
 
 def route_signal(x, route: str, fs: float | None = None) -> np.ndarray:
