@@ -270,6 +270,33 @@ def test_a_mat_file_without_cwru_channels_lists_its_variables(tmp_path):
         load(tmp_path / "mine.mat")
 
 
+def test_a_speed_or_rate_field_that_holds_no_number_is_named_not_a_traceback(tmp_path):
+    """A CWRU RPM variable of text, empty or a struct, and an MFPT rate field of text, are
+    noted as no stated speed (the tacho-less search then runs); an MFPT sample rate of no
+    number is an error naming the field, unless --fs gives it (helper-38: each was a
+    ValueError, IndexError or TypeError traceback)."""
+    x = np.random.default_rng(0).normal(size=(24000, 1))
+    rpms = {"text": "1797 rpm", "empty": np.zeros((0, 0)), "struct": {"value": 1797.0}}
+    for kind, rpm in rpms.items():
+        scipy.io.savemat(tmp_path / "105.mat", {"X105_DE_time": x, "X105RPM": rpm})
+        rec = load(tmp_path / "105.mat")
+        assert rec.shaft_hz is None, kind
+        assert any("X105RPM holds no number" in n for n in rec.meta["notes"]), (kind, rec.meta)
+    scipy.io.savemat(tmp_path / "105.mat", {"X105_DE_time": x, "X105RPM": "1797"})
+    assert load(tmp_path / "105.mat").shaft_hz == pytest.approx(29.95)  # a numeric string
+
+    def mfpt(sr, rate):
+        b = {"gs": x, "sr": sr, "rate": rate, "load": 270.0}
+        scipy.io.savemat(tmp_path / "m.mat", {"bearing": b})
+        return tmp_path / "m.mat"
+
+    rec = load(mfpt(48828.0, "25 Hz"))
+    assert rec.shaft_hz is None and rec.fs == 48828.0 and "bearing.rate" in rec.meta["notes"][0]
+    with pytest.raises(jg.ParameterError, match=r"bearing.sr \(the sample rate\) holds no"):
+        load(mfpt(np.zeros((0, 0)), 25.0))
+    assert load(mfpt(np.zeros((0, 0)), 25.0), fs=48828.0).fs == 48828.0
+
+
 def test_a_variable_speed_npz_says_its_speed_is_the_starts(tmp_path):
     """A jaxgear .npz simulated at varying speed: the speed it states is the start's,
     and the loader says so (diagnosed as constant speed it would read none)."""

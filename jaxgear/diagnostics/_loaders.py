@@ -127,6 +127,28 @@ def _reconcile(info, var: str, number: str | None, notes: list[str]):
     return mine if mine is not None else info
 
 
+def _number(value) -> float | None:
+    """The number a .mat scalar holds (its first element; a numeric string such as
+    '1797' too), or None where it holds none: empty, text, a struct, complex."""
+    try:
+        a = np.ravel(np.asarray(value))
+        if a.size == 0 or np.iscomplexobj(a):
+            return None
+        return float(a[0])
+    except (TypeError, ValueError):
+        return None
+
+
+def _shown(value) -> str:
+    """A short description of a .mat value for a message."""
+    a = np.asarray(value)
+    if a.size == 0:
+        return "empty"
+    if a.dtype.kind in "US":
+        return repr(str(np.ravel(a)[0]))[:40]
+    return f"a {a.dtype.kind == 'V' and 'struct' or a.dtype.name} array"
+
+
 def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
     import scipy.io
 
@@ -142,20 +164,31 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
         for need in ("gs", "sr"):
             if need not in names:
                 raise ParameterError(f"{path.name}: MFPT struct 'bearing' has no field {need!r}")
-        rate = float(np.ravel(b["rate"])[0]) if "rate" in names else None
-        load = str(np.ravel(b["load"])[0]) if "load" in names else None
+        sr = _number(b["sr"])
+        if sr is None or not (math.isfinite(sr) and sr > 0):
+            if not fs:
+                raise ParameterError(
+                    f"{path.name}: MFPT field bearing.sr (the sample rate) holds no positive "
+                    f"number ({_shown(b['sr'])}): give the rate (--fs)"
+                )
+            sr = None
+        notes = []
+        rate = _number(b["rate"]) if "rate" in names else None
+        if "rate" in names and (rate is None or not (math.isfinite(rate) and rate > 0)):
+            notes.append(f"its field bearing.rate holds no speed ({_shown(b['rate'])}): "
+                         "no shaft speed stated")  # fmt: skip
+            rate = None
+        load = str(np.ravel(b["load"])[0]) if "load" in names and np.size(b["load"]) else None
+        meta = {"format": "mfpt", "file": path.name, "load": load, "stated_fs": sr,
+                "fs_source": "field bearing.sr" if sr else "given"}  # fmt: skip
+        if notes:
+            meta["notes"] = notes
         return Recording(
             unit="g",
             signal=_finite(b["gs"], path.name),
-            fs=float(fs or np.ravel(b["sr"])[0]),
+            fs=float(fs or sr),
             shaft_hz=rate,
-            meta={
-                "format": "mfpt",
-                "file": path.name,
-                "load": load,
-                "stated_fs": float(np.ravel(b["sr"])[0]),
-                "fs_source": "field bearing.sr",
-            },
+            meta=meta,
         )
     keys = [k for k in m if not k.startswith("__")]
     notes = []
@@ -198,11 +231,14 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
         rpm_key = next((k for k in keys if k.endswith("RPM")), None)
         if rpm_key is not None:
             notes.append(f"the speed is {rpm_key}, the only RPM variable (not {var}'s record's)")
-    rpm = float(np.ravel(m[rpm_key])[0]) if rpm_key else None
+    rpm = _number(m[rpm_key]) if rpm_key else None
     if how != "contradicted":
         info = _reconcile(info if how == "name" else None, var, number, notes)
-    if rpm is None:
+    if rpm_key is None:
         notes.append("the file has no RPM variable: no shaft speed stated")
+    elif rpm is None:
+        notes.append(f"its RPM variable {rpm_key} holds no number ({_shown(m[rpm_key])}): "
+                     "no shaft speed stated")  # fmt: skip
     elif not rpm > 0:
         notes.append(f"its RPM variable {rpm_key} is {rpm:g}: no shaft speed stated")
     # the CWRU archive's 12k_/48k_ names state the rate; the normal baseline is 48 kHz
