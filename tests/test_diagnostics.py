@@ -219,6 +219,13 @@ def test_tacholess_speed_within_half_a_percent_of_the_file(data_dir):
         assert d.shaft_hz == pytest.approx(rec.shaft_hz, rel=0.005)
     with pytest.raises(jg.ParameterError, match="speed_range"):
         diagnose(rec.signal, rec.fs, jg.bearing("skf6205"), None)
+    # read at a speed of confidence 0, a record gives no verdict (it would be a guess at
+    # the wrong speed: 130 read ball at both) and says which family it withheld
+    rec = load(data_dir / "cwru" / "12k_Drive_End_OR007@6_0_130.mat")
+    for wrong in ((1000 / 60, 1100 / 60), (2100 / 60, 3000 / 60)):
+        d = diagnose(rec.signal, rec.fs, "skf6205", None, speed_range=wrong)
+        assert d.speed["confidence"] == 0 and d.verdict == "none" and d.confidence == "none"
+        assert d.speed["withheld_verdict"] in jg.diagnostics.FAMILIES
 
 
 def test_record_without_speed_and_mismatched_variable(data_dir, tmp_path, capsys):

@@ -195,6 +195,11 @@ def run(a) -> None:
                 f"higher (one at {60 * d.speed['outside_range_hz']:.1f} rpm): the range may not "
                 "hold the speed; widen --speed-range or give --shaft-hz"
             )
+        if d.speed.get("withheld_verdict"):
+            say(
+                f"jaxgear: warning: verdict withheld (it would read "
+                f"{d.speed['withheld_verdict']}): the speed it was read at has confidence 0"
+            )
     out = {**d.as_dict(), "file": str(a.file), "bearing": geometry.name}
     out["channel"] = rec.meta.get("channel")
     out["notes"] = list(rec.meta.get("notes", ()))

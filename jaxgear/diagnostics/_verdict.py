@@ -360,7 +360,10 @@ def diagnose(
         geometry: the bearing, a `BearingGeometry` or a catalogue name ("skf6205").
         shaft_hz: nominal speed [Hz]; None: estimated tacho-less over ``speed_range``.
         estimate_speed: refine ``shaft_hz`` from the spectrum (+-0.5 %).
-        speed_range: (low, high) [Hz] searched when ``shaft_hz`` is None.
+        speed_range: (low, high) [Hz] searched when ``shaft_hz`` is None. An estimate of
+            confidence 0 (a shaft series outside the range stands higher: the range
+            likely misses the speed) gives no verdict: ``none``, the family it would
+            have been in ``speed["withheld_verdict"]``.
         band: envelope band [Hz]; default the kurtogram's choice among bands at least
             max(600 Hz, 3x the highest fault line) wide.
         whiten: cepstrum pre-whitening only (the same as ``routes=("cpw",)``).
@@ -380,6 +383,10 @@ def diagnose(
         x, fs, routes, band, max_level, min_bw,
         lambda y, b: score_lines(y, fs, geometry, speed, b), confirm,
     )  # fmt: skip
+    if speed_info.get("source") == "estimated" and speed_info.get("confidence") == 0:
+        if verdict != "none":  # read at a speed the search itself doubts: no verdict
+            speed_info["withheld_verdict"] = verdict
+        verdict = "none"
     confidence = confidence_of(scores, verdict, margin)
     f, ses = squared_envelope_spectrum(route_signal(x, route, fs), fs, b)
     ff = {name: float(v) for name, v in ff.items()}
