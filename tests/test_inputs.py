@@ -297,6 +297,26 @@ def test_a_speed_or_rate_field_that_holds_no_number_is_named_not_a_traceback(tmp
     assert load(mfpt(np.zeros((0, 0)), 25.0), fs=48828.0).fs == 48828.0
 
 
+def test_fs_overrides_a_name_only_where_the_shaft_lines_contradict_the_name(data_dir, tmp_path):
+    """A 48 kHz record decimated to 12 kHz but not renamed: --fs 12000 is taken (its shaft
+    lines, at its RPM, stand at 12 kHz and not at the 48 kHz its name states), with a
+    note; it was refused, and the advice to drop --fs read it at 48 kHz, wrongly. The
+    original record with --fs 12000 is still refused: its lines confirm its name (read at
+    12 kHz, a 48 kHz record shows its 4th, 8th, ... harmonics as a shaft comb too)."""
+    import scipy.signal
+
+    name = "48k_Drive_End_B021_0_226.mat"
+    m = _vars(data_dir / "cwru" / name)
+    small = {k: (scipy.signal.decimate(v.ravel(), 4, ftype="fir")[:, None] if "_time" in k else v)
+             for k, v in m.items()}  # fmt: skip
+    scipy.io.savemat(tmp_path / name, small)
+    rec = load(tmp_path / name, fs=12000.0)
+    assert rec.fs == 12000.0
+    assert any("agree with the given 12000 Hz" in n for n in rec.meta["notes"]), rec.meta
+    with pytest.raises(jg.ParameterError, match="contradicts .*rename a file resampled"):
+        load(data_dir / "cwru" / name, fs=12000.0)
+
+
 def test_a_variable_speed_npz_says_its_speed_is_the_starts(tmp_path):
     """A jaxgear .npz simulated at varying speed: the speed it states is the start's,
     and the loader says so (diagnosed as constant speed it would read none)."""

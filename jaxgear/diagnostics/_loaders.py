@@ -323,11 +323,43 @@ def load(
         raise ParameterError(f"{p.name} is in {rec.unit}, not {unit}: drop the unit")
     stated = rec.meta.get("stated_fs")
     if fs is not None and stated and abs(fs / stated - 1.0) > RATE_TOL:
+        hint = ""
+        if rec.meta.get("fs_source") == "name":  # a name is no measurement: the data decide
+            agree = _shaft_lines_agree(rec, fs, stated)
+            if agree:
+                note = (f"its name states {stated:g} Hz, but its shaft lines at its RPM agree "
+                        f"with the given {fs:g} Hz ({agree}): read at {fs:g} Hz (a file "
+                        "resampled but not renamed?)")  # fmt: skip
+                notes = [*rec.meta.get("notes", []), note]
+                return dataclasses.replace(rec, meta={**rec.meta, "fs_source": "given (--fs)",
+                                                      "notes": notes})  # fmt: skip
+            hint = ", or rename a file resampled since it was named"
         raise ParameterError(
             f"--fs {fs:g} contradicts {p.name}: its {rec.meta['fs_source']} says "
-            f"{stated:g} Hz: drop --fs (the file's rate is used)"
+            f"{stated:g} Hz: drop --fs (the file's rate is used){hint}"
         )
     return rec
+
+
+def _shaft_lines_agree(rec: Recording, fs: float, stated: float) -> str:
+    """Whether the record's shaft harmonics, at its stated RPM, say ``fs`` and not the
+    ``stated`` rate: at least `RATE_COMB_DB` above the spectrum read at ``fs``, and below
+    that read at ``stated`` (or not measurable there: under 1 s). The levels as a phrase,
+    or "" (no RPM, or they do not). Not symmetric: a 48 kHz record read at 12 kHz shows
+    its 4th, 8th, ... harmonics as a shaft comb, so only a name the data contradict
+    yields to ``fs``."""
+    from ._speed import RATE_COMB_DB, shaft_comb_db
+
+    if not rec.shaft_hz:
+        return ""
+    given = shaft_comb_db(rec.signal, fs, rec.shaft_hz)
+    if given is None or given < RATE_COMB_DB:
+        return ""
+    named = shaft_comb_db(rec.signal, stated, rec.shaft_hz)
+    if named is not None and named >= RATE_COMB_DB:
+        return ""
+    at_named = "" if named is None else f", {named:.1f} dB at {stated:g} Hz"
+    return f"{given:.1f} dB above the spectrum at {fs:g} Hz{at_named}"
 
 
 def _first_signal_column(x: np.ndarray, fs: float, name: str) -> tuple[np.ndarray, str]:
