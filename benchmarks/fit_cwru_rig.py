@@ -148,9 +148,27 @@ def main() -> None:
     ap.add_argument("--check-s", type=float, default=0.5, help="s per fresh seed, PSD misfit")
     ap.add_argument("--predict-s", type=float, default=1.0, help="s simulated for diagnose")
     ap.add_argument("--predict", default="105,130,209,234")
-    ap.add_argument("--out", default=str(REPO / "jaxgear" / "data" / "cwru_fitted.toml"))
-    ap.add_argument("--json", default=str(REPO / "docs" / "fit_cwru_rig.json"))
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="fitted rig file (default: the shipped jaxgear/data/cwru_fitted.toml; with "
+        "--post-modes or --start, a variant: required)",
+    )
+    ap.add_argument(
+        "--json",
+        default=None,
+        help="report (default docs/fit_cwru_rig.json, the shipped rig's; with --post-modes "
+        "or --start: required)",
+    )
     a = ap.parse_args()
+    variant = a.post_modes is not None or a.start is not None
+    if variant and (a.out is None or a.json is None):  # never over the shipped rig by default
+        sys.exit(
+            "--post-modes and --start make a variant of the fit, not the shipped rig: "
+            "give --out and --json (the defaults are the shipped rig and its report)"
+        )
+    a.out = a.out or str(REPO / "jaxgear" / "data" / "cwru_fitted.toml")
+    a.json = a.json or str(REPO / "docs" / "fit_cwru_rig.json")
     data = pathlib.Path(a.data) / "cwru"
     names = a.records.split(",")
     if names[0] != "97":

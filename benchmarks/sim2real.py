@@ -836,9 +836,11 @@ def main(argv=None) -> dict:
                     help="seconds per simulated signal (default: one piece)")  # fmt: skip
     ap.add_argument("--dt", type=float, default=None, help="integration step [s] (spec: 6e-6)")
     ap.add_argument("--chunk", type=int, default=None, help="samples per chunk (spec: 16)")
-    cache = pathlib.Path(os.environ.get("JAXGEAR_CACHE", "~/.cache/jaxgear")).expanduser()
+    # (not JAXGEAR_CACHE: that one switches the XLA cache off with 0, as the README says)
+    cache = pathlib.Path(os.environ.get("JAXGEAR_SIM2REAL_CACHE", "~/.cache/jaxgear")).expanduser()
     ap.add_argument("--cache", type=pathlib.Path, default=cache,
-                    help="where the training store is kept, by spec hash")  # fmt: skip
+                    help="where the training store is kept, by spec hash (default "
+                    "~/.cache/jaxgear, or $JAXGEAR_SIM2REAL_CACHE)")  # fmt: skip
     ap.add_argument(
         "--classifier", default="auto", choices=("auto", "forest", "boosting", "logistic")
     )

@@ -233,6 +233,19 @@ def test_regenerating_a_sample_alone_is_bit_identical(runs, i, source):
     assert x.dtype == stored.dtype and x.tobytes() == stored.tobytes()
 
 
+def test_regenerating_under_other_xla_settings_warns(runs, tmp_path):
+    """A store built with other XLA settings than this process's (a plain Python session
+    without `jaxgear.use_recommended_xla_flags`, helper-37) warns that the sample will
+    differ in its last bits, instead of silently breaking "bit for bit"."""
+    import shutil
+
+    copy = tmp_path / "other.zarr"
+    shutil.copytree(runs["ref"], copy)
+    zarr.open_group(copy, mode="r+").attrs["xla_settings"] = "loop_threshold=x fusion_emitters=y"
+    with pytest.warns(UserWarning, match="built with XLA settings loop_threshold=x"):
+        D.generate_sample(copy, 0)
+
+
 def test_noise_and_float32_reuse_the_program(runs, tmp_path):
     """Noise comes from the noise seed as in jaxgear.simulate; float32 is the cast."""
     spec = SPEC.replace("seed = 7", 'seed = 7\nn_samples = 16\ndtype = "float32"')

@@ -5,6 +5,7 @@ parameters (sharded over devices), and one sample alone.
 from __future__ import annotations
 
 import time
+import warnings
 
 import equinox as eqx
 import jax
@@ -19,6 +20,7 @@ from .._sim.simulate import (
     Plan,
     trajectory,
 )
+from .._xla import result_settings
 from ._deps import require
 from ._spec import DatasetSpec, _as_spec
 from ._table import _apply, _check_index, _describe, _with_load_zone
@@ -165,8 +167,10 @@ def generate_sample(
     """Regenerate sample ``index`` alone, bit for bit as the dataset stores it.
 
     The sample's chunk is run again through the same compiled program (one chunk of
-    work), so the result is the stored bytes on the same software, hardware and
-    number of devices.
+    work), so the result is the stored bytes on the same software, hardware, number of
+    devices and XLA settings (`jaxgear.result_settings`; the command line sets them with
+    `jaxgear.use_recommended_xla_flags`, so from Python call that first: a store built
+    with other settings gives a warning, the sample then differing in its last bits).
 
     Args:
         spec: a `DatasetSpec`, TOML text, a spec file, or a dataset store (whose spec,
@@ -191,6 +195,15 @@ def generate_sample(
         g = zarr.open_group(store, mode="r")
         chunk = int(g.attrs["chunk"]) if chunk is None else chunk
         n_devices = int(g["devices"][index // chunk]) or None  # 0: chunk not made yet
+        built, now = g.attrs.get("xla_settings"), result_settings()
+        if built is not None and built != now:  # the last bits follow these settings
+            warnings.warn(
+                f"{store} was built with XLA settings {built}, this process has {now}: the "
+                "sample will differ from the stored one in its last bits; for the stored "
+                "bytes call jaxgear.use_recommended_xla_flags() (or set XLA_FLAGS as the "
+                "build had them) before JAX starts",
+                stacklevel=2,
+            )
     chunk = spec.chunk_size(chunk)
     with jax.enable_x64(True):
         signals, _, _ = _program(spec, chunk, n_devices).compute(index // chunk)
