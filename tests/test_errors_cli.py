@@ -108,7 +108,7 @@ def _cases(f):
         ([str(f / "tiny.npy"), "--fs", "12000"], "record too short to diagnose: 20 samples"),
         ([str(f / "zero.npy"), "--fs", "12000"], "the signal is flat"),
         ([str(f / "const.npy"), "--fs", "12000"], "the signal is flat"),
-        ([str(f / "nan.npy"), "--fs", "12000"], "non-finite values"),
+        ([str(f / "nan.npy"), "--fs", "12000"], "samples are not finite (NaN or inf"),
         ([str(f / "noise.npy"), "--fs", "100"], "fs = 100 Hz is too low"),
         ([str(f / "noise.npy"), "--fs", "0"], "--fs must be > 0"),
         ([str(f / "noise.npy"), "--fs", "nan"], "--fs must be a finite number"),

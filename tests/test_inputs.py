@@ -317,6 +317,44 @@ def test_fs_overrides_a_name_only_where_the_shaft_lines_contradict_the_name(data
         load(data_dir / "cwru" / name, fs=12000.0)
 
 
+def test_tables_with_a_header_or_other_separators_and_bad_arguments(data_dir, tmp_path, capsys):
+    """helper-38's audit: a .csv with a header line (pandas' to_csv) or separated by
+    semicolons, tabs or spaces is read (a header skipped with a note; it was refused);
+    NaNs are counted and located; diagnose refuses a rate given as text, a speed_range
+    that is no (low, high) pair and a kurtogram depth below 1; a --bearing other than
+    the CWRU record's faulted one is noted."""
+    x = np.random.default_rng(1).normal(size=12000)
+    (tmp_path / "h.csv").write_text("accel_g\n" + "\n".join(f"{v:.6f}" for v in x) + "\n")
+    rec = load(tmp_path / "h.csv", fs=12000.0)
+    assert rec.signal.size == 12000 and "a header ('accel_g')" in rec.meta["notes"][0]
+    for sep in (";", "\t", " "):
+        rows = "\n".join(f"{i / 12000:.8f}{sep}{v:.6f}" for i, v in enumerate(x))
+        (tmp_path / "s.csv").write_text(rows + "\n")
+        got = load(tmp_path / "s.csv", fs=12000.0).signal  # the time column is skipped
+        np.testing.assert_allclose(got, x, atol=1e-6)
+    y = x.copy()
+    y[[100, 5000]] = np.nan
+    np.save(tmp_path / "gap.npy", y)
+    gap = "2 of its 12000 samples are not finite .*at sample 100"
+    with pytest.raises(jg.ParameterError, match=gap):
+        load(tmp_path / "gap.npy", fs=12000.0)
+    for kw, msg in (({"fs": "12000"}, "fs .* must be a number"),
+                    ({"speed_range": 30}, r"speed_range must be \(low, high\) in Hz"),
+                    ({"max_level": -1}, "max_level .* integer >= 1")):  # fmt: skip
+        args = {"fs": 12000.0, "shaft_hz": 29.95, **kw}
+        if "speed_range" in kw:
+            args["shaft_hz"] = None
+        with pytest.raises(jg.ParameterError, match=msg):
+            jg.diagnose(x, args.pop("fs"), "skf6205", args.pop("shaft_hz"), **args)
+    out = tmp_path / "d.json"
+    f105 = str(data_dir / "cwru" / "12k_Drive_End_IR007_0_105.mat")
+    assert main(["diagnose", f105, "--channel", "FE", "--bearing", "skf6203", "--json", str(out),
+                 "--plot", "none"]) == 0  # fmt: skip
+    notes = json.loads(out.read_text())["notes"]
+    assert any("fault is in the drive-end bearing, the skf6205" in n for n in notes), notes
+    capsys.readouterr()
+
+
 def test_a_variable_speed_npz_says_its_speed_is_the_starts(tmp_path):
     """A jaxgear .npz simulated at varying speed: the speed it states is the start's,
     and the loader says so (diagnosed as constant speed it would read none)."""

@@ -127,6 +127,14 @@ def run(a) -> None:
         cwru = rec.meta.get("cwru") or {}
         if a.bearing is None and rec.meta.get("fan_end"):
             name = "skf6203"  # a CWRU fan-end fault record: the fan-end bearing
+        faulted = "skf6203" if rec.meta.get("fan_end") else "skf6205"
+        if a.bearing and cwru and cwru.get("bearing") and a.bearing.lower() != faulted:
+            end = "fan-end" if rec.meta.get("fan_end") else "drive-end"
+            rec.meta.setdefault("notes", []).append(
+                f"CWRU record {cwru['record']}'s fault is in the {end} bearing, the "
+                f"{faulted}; --bearing {a.bearing} reads another bearing's frequencies "
+                "(a channel is an accelerometer, not a bearing: both see both bearings)"
+            )
         if a.bearing is None and cwru and cwru.get("bearing") is None:  # CWRU's NTN bearings
             rec.meta.setdefault("notes", []).append(
                 f"read with the {name}'s defect frequencies, which the NTN bearing's may not "
@@ -139,7 +147,10 @@ def run(a) -> None:
                 geometry = jg.BearingGeometry(**{k: v for k, v in params.items()})
                 name = "from-file"
         if name is None:
-            raise jg.ParameterError("no bearing known for this file: give --bearing or --geometry")
+            raise jg.ParameterError(
+                "no bearing known for this file: give --bearing (one of "
+                f"{', '.join(jg.catalogue())}) or --geometry N,D_BALL_MM,D_PITCH_MM,ALPHA_DEG"
+            )
         if name != "from-file":
             geometry = jg.bearing(name)
     for note in rec.meta.get("notes", ()):

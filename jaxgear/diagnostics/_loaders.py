@@ -71,9 +71,35 @@ def _finite(x: np.ndarray, what: str, hint: str = "") -> np.ndarray:
     x = one_signal(x, what, hint)
     if x.size < 16:
         raise ParameterError(f"{what}: expected a signal of at least 16 samples, got {x.size}")
-    if not np.all(np.isfinite(x)):
-        raise ParameterError(f"{what}: signal has non-finite values")
+    bad = ~np.isfinite(x)
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise ParameterError(
+            f"{what}: {int(bad.sum())} of its {x.size} samples are not finite (NaN or inf; "
+            f"the first at sample {first}): a gap in the recording? Cut the record to a "
+            "stretch without them (jaxgear does not interpolate)"
+        )
     return x
+
+
+def _read_table(path: pathlib.Path) -> tuple[np.ndarray, str]:
+    """A text table of numbers: comma-, semicolon-, tab- or space-separated, with at most
+    one header line (column names) skipped. Returns the array and a note ("" if none)."""
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        head = [fh.readline() for _ in range(3)]
+    sample = next((line for line in head[1:] if line.strip()), head[0])
+    delimiter = next((d for d in (";", "\t", ",") if d in sample), None)  # None: spaces
+
+    def parse(skip):
+        return np.loadtxt(path, delimiter=delimiter, skiprows=skip, ndmin=1)
+
+    try:
+        return parse(0), ""
+    except ValueError:
+        if not head[0].strip():
+            raise
+        x = parse(1)  # a header line of column names, as pandas' to_csv writes
+        return x, f"skipped its first line, a header ({head[0].strip()[:40]!r})"
 
 
 def _catalogued(name: str, keys: list[str], notes: list[str]):
@@ -423,14 +449,18 @@ def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
         try:
             with warnings.catch_warnings():  # an empty file: the size check below says so
                 warnings.simplefilter("ignore", UserWarning)
+                header = ""
                 if ext == ".npy":
                     x = np.load(p, allow_pickle=False)
                 else:
-                    x = np.loadtxt(p, delimiter=",")
+                    x, header = _read_table(p)
         except Exception as e:
-            raise ParameterError(f"{p.name}: cannot read as {ext} ({e})") from None
+            why = ("; a .csv is a table of numbers, comma-, semicolon-, tab- or space-"
+                   "separated, with at most one header line") if ext == ".csv" else ""  # fmt: skip
+            raise ParameterError(f"{p.name}: cannot read as {ext} ({e}){why}") from None
         x = _real(x, p.name)
         meta = {"format": ext[1:], "file": p.name, "unit_assumed": True}
+        notes = [header] if header else []
         if x.ndim == 2:
             x = x if x.shape[0] >= x.shape[1] else x.T  # samples along the first axis
             cols = x.shape[1]
@@ -438,7 +468,9 @@ def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
             if not note and cols > 1:  # say what was left unread
                 note = f"the table has {cols} columns: read the first"
             if note:
-                meta["notes"] = [note]
+                notes.append(note)
+        if notes:
+            meta["notes"] = notes
         return Recording(_finite(x, p.name), fs, None, meta)
     if ext == ".wav":
         import scipy.io.wavfile

@@ -46,6 +46,8 @@ CWRU_SPEED_RANGE_RPM = (1720.0, 1800.0)
 
 
 def _positive(v, what: str) -> float:
+    if isinstance(v, (str, bytes, bool)):  # float("12000") would pass: a number is asked
+        raise ParameterError(f"{what} must be a number, got {v!r}")
     try:
         v = float(v)
     except (TypeError, ValueError):

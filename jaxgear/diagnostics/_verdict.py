@@ -144,7 +144,7 @@ def check_record(x, fs: float, geometry: BearingGeometry, shaft_hz: float) -> No
             f"fs = {fs:g} Hz is too low for shaft speed {shaft_hz:g} Hz: the envelope band "
             f"must be at least {need:g} Hz wide (max(600 Hz, 3 x {top.upper()}), {top.upper()} "
             f"= {float(ff[top]):.4g} Hz), more than fs/2 = {fs / 2:g} Hz; check the sample "
-            "rate and the shaft speed"
+            "rate and the shaft speed (in Hz: rpm / 60)"
         )
     n_min = max(MIN_SAMPLES, math.ceil(MIN_DURATION * fs))
     if x.ndim != 1 or x.size < n_min:
@@ -267,7 +267,15 @@ def _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range):
     if shaft_hz is None:
         if speed_range is None:
             raise ParameterError("no shaft speed: give shaft_hz or a speed_range to search")
-        lo, hi = (_positive(v, "speed range") for v in speed_range)
+        try:
+            lo, hi = speed_range
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"speed_range must be (low, high) in Hz, got {speed_range!r}"
+            ) from None
+        lo, hi = (_positive(v, "speed range [Hz]") for v in (lo, hi))
+        if not lo < hi:
+            raise ParameterError(f"speed_range must be (low, high), low < high: {speed_range!r}")
         check_record(x, fs, geometry, hi)
         found, info = estimate_speed_range(x, fs, lo, hi)
         return found, {"source": "estimated", **info, "hz": round(found, 4),
@@ -372,6 +380,8 @@ def diagnose(
     """
     x = one_signal(x, "the record", ": diagnose one channel at a time")
     fs = _positive(fs, "fs (the sample rate)")
+    if isinstance(max_level, bool) or not isinstance(max_level, (int, np.integer)) or max_level < 1:
+        raise ParameterError(f"max_level (kurtogram levels) must be an integer >= 1: {max_level!r}")
     geometry = _geometry(geometry)
     speed, speed_info = _speed(x, fs, geometry, shaft_hz, estimate_speed, speed_range)
     routes = ("cpw",) if whiten else tuple(routes)
