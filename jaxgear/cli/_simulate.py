@@ -100,7 +100,7 @@ def run(a) -> None:
     validate_rig(rig)  # every parameter's range, before the announcement below
     check_rates(rig, a.fs, dt_used)
     say(
-        f"jaxgear: simulating {a.duration:g} s of rig {rig.name!r} "
+        f"jaxgear: simulating {a.duration:g} s of rig {(a.rig or rig.name)!r} "
         f"({a.fault} fault) at fs={a.fs:g} Hz; the first run of a shape compiles (~15 s)"
     )
     if not jg.xla_flags_active():
