@@ -355,6 +355,29 @@ def test_tables_with_a_header_or_other_separators_and_bad_arguments(data_dir, tm
     capsys.readouterr()
 
 
+def test_a_stated_speed_that_the_shaft_lines_contradict_is_warned_of(data_dir, tmp_path, capsys):
+    """A CWRU RPM variable holding the speed in Hz (29.95: read as 0.5 Hz) and a --shaft-hz
+    of half the speed are warned of on stderr and in the JSON (helper-38: both were read
+    silently, the second reading outer at 16.6 dB on an inner-race record); the file's
+    own speed is not."""
+    src = data_dir / "cwru" / "12k_Drive_End_IR007_0_105.mat"
+    m = _vars(src)
+    m["X105RPM"] = np.array([[29.95]])
+    scipy.io.savemat(tmp_path / "105.mat", m)
+    out = tmp_path / "d.json"
+    cases = [([str(tmp_path / "105.mat")], "rpm written where Hz are asked"),
+             ([str(src), "--shaft-hz", "14.975"], "a multiple or fraction of the true one"),
+             ([str(src)], None)]  # fmt: skip
+    for argv, doubt in cases:
+        assert main(["diagnose", *argv, "--json", str(out), "--plot", "none"]) == 0
+        err = capsys.readouterr().err
+        speed = json.loads(out.read_text())["speed"]
+        if doubt:
+            assert doubt in err and doubt in speed["doubt"], (argv, err)
+        else:
+            assert "looks wrong" not in err and "doubt" not in speed, (argv, err)
+
+
 def test_a_variable_speed_npz_says_its_speed_is_the_starts(tmp_path):
     """A jaxgear .npz simulated at varying speed: the speed it states is the start's,
     and the loader says so (diagnosed as constant speed it would read none)."""

@@ -71,7 +71,7 @@ def run(a) -> None:
 
     from ..diagnostics._kurtogram import kurtogram
     from ..diagnostics._loaders import AtomicOutputs, check_number, check_output, load
-    from ..diagnostics._speed import CWRU_SPEED_RANGE_RPM
+    from ..diagnostics._speed import CWRU_SPEED_RANGE_RPM, stated_speed_doubt
     from ..diagnostics._verdict import check_record, diagnose
 
     check_number(a.fs, "--fs")
@@ -212,6 +212,12 @@ def run(a) -> None:
                 f"{d.speed['withheld_verdict']}): the speed it was read at has confidence 0"
             )
     out = {**d.as_dict(), "file": str(a.file), "bearing": geometry.name}
+    if shaft is not None and rec.meta.get("format") in ("cwru", "mfpt"):  # one-shaft rigs
+        doubt = stated_speed_doubt(rec.signal, rec.fs, float(shaft))  # a check, not a change
+        if doubt:
+            out["speed"]["doubt"] = doubt
+            say(f"jaxgear: warning: the shaft speed used ({60 * shaft:.1f} rpm) looks wrong: "
+                f"{doubt} (--shaft-hz sets it)")  # fmt: skip
     out["channel"] = rec.meta.get("channel")
     out["notes"] = list(rec.meta.get("notes", ()))
     print(

@@ -187,3 +187,46 @@ def estimate_speed_range(
         info["outside_range_hz"] = round(float(others[k]), 4)
         info["outside_range_db"] = round(float(raw[k]), 2)
     return float(grid[best]), info
+
+
+#: a stated speed is doubted when a shaft comb at a simple ratio to it (`OUTSIDE_RATIOS`),
+#: or at 60x or 1/60 of it (rpm and Hz confused), stands higher than its own by this [dB]
+DOUBT_DB = 3.0
+
+
+def stated_speed_doubt(x, fs: float, shaft_hz: float) -> str | None:
+    """Why a stated shaft speed [Hz] looks wrong, or None: the tacho-less search over
+    +-5 % of it (`estimate_speed_range`) finds a shaft comb at a simple ratio to it that
+    stands higher, or the comb at 60x or 1/60 of it (an RPM written as Hz, or the
+    reverse) stands `DOUBT_DB` higher than its own. A check only: the stated speed is
+    still used (helper-38: an RPM variable of 29.95 and a half speed read silently)."""
+    x = np.asarray(x, dtype=float)
+    if x.size < fs:  # bins coarser than 1 Hz: shaft combs do not resolve
+        return None
+
+    def search(centre):
+        lo, hi = 0.95 * centre, 1.05 * centre
+        if hi * SPEED_HARMONICS >= 0.45 * fs or lo * x.size / fs < 8:  # no comb to read
+            return None
+        return estimate_speed_range(x, fs, lo, hi)
+
+    own = search(shaft_hz)
+    if own is None:  # too slow (or fast) to read: only the unit slip can be told
+        other = search(60.0 * shaft_hz)
+        if other is not None and other[1]["confidence"] >= 0.5:
+            return (f"a clear shaft series stands at {other[0]:.4g} Hz, 60x the stated "
+                    f"{shaft_hz:.4g} Hz: rpm written where Hz are asked?")  # fmt: skip
+        return None
+    found, info = own
+    if "outside_range_hz" in info:
+        return (f"a shaft series at {info['outside_range_hz']:.4g} Hz stands higher than the "
+                f"one at the stated {shaft_hz:.4g} Hz: is the speed a multiple or fraction "
+                "of the true one?")  # fmt: skip
+    for factor, what in ((60.0, "rpm written where Hz are asked"),
+                         (1 / 60.0, "Hz written where rpm are asked")):  # fmt: skip
+        other = search(shaft_hz * factor)
+        if other is not None and other[1]["score_db"] > info["score_db"] + DOUBT_DB:
+            return (f"the shaft series at {other[0]:.4g} Hz ({factor:g}x the stated "
+                    f"{shaft_hz:.4g} Hz) stands {other[1]['score_db'] - info['score_db']:.1f} "
+                    f"dB higher: {what}?")  # fmt: skip
+    return None
