@@ -259,13 +259,15 @@ def test_diagnose_api_never_returns_nan():
 
 def test_fs_against_what_the_file_states(tmp_path, capsys):
     """A CWRU 12k_ file's name states its rate (an error to contradict); record 97's
-    48 kHz is known from CWRU's tables, not the file (a one-line warning)."""
+    48 kHz is known from CWRU's tables, not the file (a one-line warning), and read at the
+    wrong rate its shaft lines no longer match its RPM (a second warning)."""
     assert main(["diagnose", NORMAL, "--fs", "12000", "--json", str(tmp_path / "d.json")]) == 0
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [
+    assert err[0] == (
         "jaxgear: warning: --fs 12000, but CWRU record 97 (normal baseline 0 hp, the Bearing "
         "Data Center's tables) is sampled at 48000 Hz"
-    ]
+    )
+    assert len(err) == 2 and err[1].startswith("jaxgear: warning: the shaft speed used"), err
     assert main(["diagnose", CWRU12, "--fs", "12000", "--json", str(tmp_path / "e.json")]) == 0
     assert _strict_json((tmp_path / "e.json").read_text())["verdict"] == "inner"
 

@@ -861,7 +861,7 @@ def test_fit_cli_puts_an_outer_race_fault_at_the_records_clock_position(
         entry = _fault_entry(stopped_fit["rig"])  # the report's "fault"
         assert entry["kind"] == "outer" and entry["block"] == "de"
         assert entry["clock_hour"] == hour, (name, spec, entry)
-        assert (note in err) if note else ("o'clock" not in err), (name, spec, err)
+        assert ("(the CWRU catalogue;" in err) == bool(note) and (not note or note in err), err
     # one recording, --fault and --fault-clock: the same rule
     with pytest.raises(FitReached):
         _cli(["fit", "148.mat", "--fault", "outer", "--fault-clock", "12", "--out", "f.toml"])
