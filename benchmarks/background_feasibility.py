@@ -53,7 +53,8 @@ def _psd(x, fs):
     return f, p.reshape(-1, p.shape[-1]).mean(axis=0)
 
 
-def _shape(f, fj, zeta):
+def background_shape(f, fj, zeta):
+    """One background term's shape: a band-pass resonance's |H|^2, 1 at ``fj``."""
     w, wj = 2 * np.pi * f, 2 * np.pi * fj
     a, b = wj**2 - w**2, 2 * zeta * wj * w
     return b**2 / (a**2 + b**2)
@@ -63,12 +64,12 @@ def _model_db(theta, f, s_rig, k):
     lin = 10 ** (theta[0] / 10) * s_rig
     for j in range(k):
         fj, zj, pj = theta[1 + 3 * j : 4 + 3 * j]
-        lin = lin + 10 ** (pj / 10) * _shape(f, fj, zj)
+        lin = lin + 10 ** (pj / 10) * background_shape(f, fj, zj)
     return 10 * np.log10(np.maximum(lin, 1e-300))
 
 
 def _background_share(theta, f, s_meas, k):
-    bg = sum(10 ** (theta[3 + 3 * j] / 10) * _shape(f, *theta[1 + 3 * j : 3 + 3 * j])
+    bg = sum(10 ** (theta[3 + 3 * j] / 10) * background_shape(f, *theta[1 + 3 * j : 3 + 3 * j])
              for j in range(k))  # fmt: skip
     return float(np.sum(np.minimum(bg, s_meas)) / np.sum(s_meas)) if k else 0.0
 
@@ -104,21 +105,32 @@ def fit_background(f, s_rig, s_meas_db, max_terms: int):
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def study_args(doc: str, max_terms: int) -> argparse.Namespace:
+    """The options both background studies take."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--data", default="../shared/data")
     ap.add_argument("--seeds", type=int, default=4, help="slip seeds per PSD (fit and fresh)")
     ap.add_argument("--duration", type=float, default=0.5, help="s simulated per seed")
     ap.add_argument("--dt", type=float, default=6e-6)
-    ap.add_argument("--max-terms", type=int, default=12)
+    ap.add_argument("--max-terms", type=int, default=max_terms)
     ap.add_argument("--json", default=None)
-    a = ap.parse_args()
+    return ap.parse_args()
 
+
+def record_97(data):
+    """Record 97's DE channel and the shipped fitted rig at its speed."""
+    import jaxgear as jg
+
+    rec = jg.load_recording(pathlib.Path(data) / "cwru" / "normal_0_97.mat", channel="DE")
+    return rec, jg.set_path(jg.rig("cwru", fitted=True), "operating.shaft_hz", float(rec.shaft_hz))
+
+
+def main() -> None:
+    a = study_args(__doc__, 12)
     import jaxgear as jg
 
     t0 = time.perf_counter()
-    rec = jg.load_recording(pathlib.Path(a.data) / "cwru" / "normal_0_97.mat", channel="DE")
-    rig = jg.set_path(jg.rig("cwru", fitted=True), "operating.shaft_hz", float(rec.shaft_hz))
+    rec, rig = record_97(a.data)
     f, s_meas = _psd(rec.accel, rec.fs)
     m = (f >= BAND[0]) & (f <= BAND[1])
 

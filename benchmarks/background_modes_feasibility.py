@@ -28,7 +28,6 @@ a bound.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import pathlib
@@ -38,11 +37,11 @@ import time
 import numpy as np
 import scipy.optimize
 import scipy.signal
+from background_feasibility import BAND, NPERSEG, record_97, study_args
+from background_feasibility import F_BOUNDS as BG_F
+from background_feasibility import ZETA_BOUNDS as BG_ZETA
+from background_feasibility import background_shape as _bg
 
-BAND = (500.0, 20000.0)
-NPERSEG = 1024
-BG_F = (400.0, 26000.0)
-BG_ZETA = (0.005, 0.5)
 MODE_ZETA = (0.002, 0.3)
 MODE_Q = 0.95  # |q| = |2 zeta gain| below 1: the base-driven oscillator's peak bound
 TOL = 1e-3  # relative: a parameter this near a bound is at it
@@ -60,12 +59,6 @@ def _frf(f, fk, zeta, gain):  # jaxgear.mode_frf in NumPy: g i b / (a + i b)
     w, wk = 2 * np.pi * f, 2 * np.pi * fk
     a, b = wk**2 - w**2, 2 * zeta * wk * w
     return gain * 1j * b / (a + 1j * b)
-
-
-def _bg(f, fj, zeta):
-    w, wj = 2 * np.pi * f, 2 * np.pi * fj
-    a, b = wj**2 - w**2, 2 * zeta * wj * w
-    return b**2 / (a**2 + b**2)
 
 
 class Model:
@@ -128,20 +121,11 @@ class Model:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default="../shared/data")
-    ap.add_argument("--seeds", type=int, default=4)
-    ap.add_argument("--duration", type=float, default=0.5)
-    ap.add_argument("--dt", type=float, default=6e-6)
-    ap.add_argument("--max-terms", type=int, default=20)
-    ap.add_argument("--json", default=None)
-    a = ap.parse_args()
-
+    a = study_args(__doc__, 20)
     import jaxgear as jg
 
     t0 = time.perf_counter()
-    rec = jg.load_recording(pathlib.Path(a.data) / "cwru" / "normal_0_97.mat", channel="DE")
-    rig = jg.set_path(jg.rig("cwru", fitted=True), "operating.shaft_hz", float(rec.shaft_hz))
+    rec, rig = record_97(a.data)
     rig = jg.with_modes(rig, "de", {})
     kw = dict(fs=rec.fs, nperseg=NPERSEG, noverlap=NPERSEG // 2, window="hann")
     f, s_meas = scipy.signal.welch(rec.accel, **kw)
