@@ -307,7 +307,7 @@ def test_loaders_name_what_they_expected(tmp_path, data_dir):
     with pytest.raises(jg.ParameterError, match="no CWRU channel 'BA'"):
         load(data_dir / "cwru/normal_0_97.mat", channel="BA")
     np.save(tmp_path / "x.npy", np.zeros(100))
-    with pytest.raises(jg.ParameterError, match="give --fs"):
+    with pytest.raises(jg.ParameterError, match="carry no sample rate; give it"):
         load(tmp_path / "x.npy")
     assert load(tmp_path / "x.npy", fs=1000.0).fs == 1000.0
     (tmp_path / "x.txt").write_text("1,2,3")

@@ -103,7 +103,7 @@ def _cases(f):
     npy = str(f / "short.npy")
     diag = [
         ([str(f / "missing.mat")], "no such file"),
-        ([npy], "give --fs"),
+        ([npy], "--fs on the command line"),
         ([npy, "--fs", "12000"], "at least 6000 samples"),
         ([str(f / "tiny.npy"), "--fs", "12000"], "record too short to diagnose: 20 samples"),
         ([str(f / "zero.npy"), "--fs", "12000"], "the signal is flat"),

@@ -356,17 +356,15 @@ def test_tables_with_a_header_or_other_separators_and_bad_arguments(data_dir, tm
 
 
 def test_a_stated_speed_that_the_shaft_lines_contradict_is_warned_of(data_dir, tmp_path, capsys):
-    """A CWRU RPM variable holding the speed in Hz (29.95: read as 0.5 Hz) and a --shaft-hz
-    of half the speed are warned of on stderr and in the JSON (helper-38: both were read
-    silently, the second reading outer at 16.6 dB on an inner-race record); the file's
-    own speed is not."""
+    """A --shaft-hz of half the speed, or of the speed in rpm / 3600 (rpm and Hz confused),
+    is warned of on stderr and in the JSON (helper-38: read silently, the first reading
+    outer at 16.6 dB on an inner-race record); the file's own speed is not. A catalogued
+    record's RPM variable far from CWRU's tables (29.95: Hz written as rpm, read as 0.5
+    Hz; or 1) is no stated speed: noted, and the speed estimated (inner, as the record)."""
     src = data_dir / "cwru" / "12k_Drive_End_IR007_0_105.mat"
-    m = _vars(src)
-    m["X105RPM"] = np.array([[29.95]])
-    scipy.io.savemat(tmp_path / "105.mat", m)
     out = tmp_path / "d.json"
-    cases = [([str(tmp_path / "105.mat")], "rpm written where Hz are asked"),
-             ([str(src), "--shaft-hz", "14.975"], "a multiple or fraction of the true one"),
+    cases = [([str(src), "--shaft-hz", "14.975"], "a multiple or fraction of the true one"),
+             ([str(src), "--shaft-hz", "0.49917"], "rpm written where Hz are asked"),
              ([str(src)], None)]  # fmt: skip
     for argv, doubt in cases:
         assert main(["diagnose", *argv, "--json", str(out), "--plot", "none"]) == 0
@@ -376,6 +374,16 @@ def test_a_stated_speed_that_the_shaft_lines_contradict_is_warned_of(data_dir, t
             assert doubt in err and doubt in speed["doubt"], (argv, err)
         else:
             assert "looks wrong" not in err and "doubt" not in speed, (argv, err)
+    m = _vars(src)
+    for rpm, hint in ((29.95, " (Hz written as rpm?)"), (1.0, "")):
+        m["X105RPM"] = np.array([[rpm]])
+        scipy.io.savemat(tmp_path / "105.mat", m)
+        rec = load(tmp_path / "105.mat")
+        note = "far from the 1797 rpm CWRU's tables give record 105 at 0 hp: no shaft speed stated"
+        assert rec.shaft_hz is None and any(n.endswith(note + hint) for n in rec.meta["notes"])
+        assert main(["diagnose", str(tmp_path / "105.mat"), "--json", str(out)]) == 0
+        assert json.loads(out.read_text())["verdict"] == "inner"
+    capsys.readouterr()
 
 
 def test_a_variable_speed_npz_says_its_speed_is_the_starts(tmp_path):

@@ -26,6 +26,9 @@ from .._errors import real_array as _real
 CWRU_DEFAULT_FS = 12000.0  # most CWRU records (the drive-end and fan-end 12 kHz sets)
 CWRU_CHANNELS = ("DE", "FE", "BA")  # drive end, fan end, base accelerometers
 RATE_TOL = 0.005  # relative: a given rate this far from the file's contradicts it
+#: relative: a catalogued CWRU record's RPM variable this far from the tables' speed at its
+#: load is no speed (the shared records' lie within 0.3 %; the motor's 0-3 hp span 4 %)
+RPM_TOL = 0.05
 
 
 #: Standard gravity [m/s^2]: one g, the unit of the CWRU and MFPT records.
@@ -267,6 +270,14 @@ def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording
                      "no shaft speed stated")  # fmt: skip
     elif not rpm > 0:
         notes.append(f"its RPM variable {rpm_key} is {rpm:g}: no shaft speed stated")
+    elif info is not None and abs(rpm / info.nominal_rpm - 1) > RPM_TOL:
+        notes.append(
+            f"its RPM variable {rpm_key} is {rpm:g}, far from the {info.nominal_rpm:g} rpm "
+            f"CWRU's tables give record {info.record} at {info.load_hp} hp: no shaft speed "
+            "stated" + (" (Hz written as rpm?)" if abs(60 * rpm / info.nominal_rpm - 1) <= RPM_TOL
+                        else "")
+        )  # fmt: skip
+        rpm = None
     # the CWRU archive's 12k_/48k_ names state the rate; the normal baseline is 48 kHz
     tag = re.match(r"(12|48)k_", path.name)
     meta = {"format": "cwru", "file": path.name, "channel": channel, "variable": var}
@@ -445,7 +456,10 @@ def _load(p: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
         return Recording(_finite(z[name], f"{p.name}: array {name!r}", hint), rate, shaft, meta)
     if ext in (".npy", ".csv"):
         if fs is None:
-            raise ParameterError(f"{p.name}: {ext} files carry no sample rate; give --fs")
+            raise ParameterError(
+                f"{p.name}: {ext} files carry no sample rate; give it (fs=, --fs on the "
+                "command line)"
+            )
         try:
             with warnings.catch_warnings():  # an empty file: the size check below says so
                 warnings.simplefilter("ignore", UserWarning)
