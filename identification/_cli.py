@@ -588,11 +588,11 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults, out_rig, po
 
 def _fault_entry(rig) -> dict | None:
     """The report's ``fault``: the rig's known fault (kind, block, slot width [m], angle
-    [rad]; for an outer race also its clock hour, `jaxgear.clock_angle`'s inverse), or
-    None for a healthy rig."""
+    [rad]; for an outer race also its clock hour, `jaxgear.clock_hour`), or None for a
+    healthy rig."""
     import numpy as np
 
-    from jaxgear import KIND_TABLE
+    from jaxgear import KIND_TABLE, clock_hour
 
     names = {k.code: name for name, k in KIND_TABLE.items()}
     for block, b in rig.blocks.items():
@@ -602,8 +602,7 @@ def _fault_entry(rig) -> dict | None:
             entry = {"kind": names[code], "block": block,
                      "width_m": float(np.ravel(b.fault.width)[0]), "angle_rad": angle}  # fmt: skip
             if KIND_TABLE[names[code]].race == "outer":
-                hour = round(float((3 - angle * 6 / np.pi) % 12), 3)
-                entry["clock_hour"] = hour if 0 < hour < 12 else 12.0  # CWRU's "12", not 0
+                entry["clock_hour"] = round(clock_hour(angle), 3) or 12.0  # 11.9999 -> 12
             return entry
     return None
 

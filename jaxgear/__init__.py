@@ -44,6 +44,7 @@ from ._physics.faults import ROUGHNESS_KNOTS as ROUGHNESS_KNOTS
 from ._physics.faults import FaultKind as FaultKind
 from ._physics.faults import LocalizedFault as LocalizedFault
 from ._physics.faults import clock_angle as clock_angle
+from ._physics.faults import clock_hour as clock_hour
 from ._physics.faults import combine as combine_faults
 from ._physics.faults import fault as fault
 from ._physics.faults import fault_depths as fault_depths

@@ -147,6 +147,7 @@ def test_an_outer_race_fault_outside_the_load_zone_is_warned_of(capsys):
         assert ("makes almost no impacts" in err) == warned, (clock, err)
         if clock is not None:
             assert float(np.ravel(rig.blocks[block].fault.angle)[0]) == jg.clock_angle(clock)
+            assert jg.clock_hour(jg.clock_angle(clock)) == pytest.approx(clock)  # its inverse
     cwru, unsw = jg.rig("cwru"), jg.rig("unsw")
     centre = jg.load_zone_angle(cwru, "de")
     shares = [jg.static_load_share(cwru, "de", centre + np.radians(a)) for a in (0, 30, 60, 89)]

@@ -163,6 +163,13 @@ def clock_angle(hour: float) -> float:
     return float((angle + np.pi) % (2 * np.pi) - np.pi)  # in [-pi, pi)
 
 
+def clock_hour(angle: float) -> float:
+    """The clock position of an outer-race fault angle [rad], `clock_angle`'s inverse:
+    an hour in (0, 12], the top read as 12 (CWRU's "12"), not 0."""
+    hour = float((3 - float(angle) * 6 / np.pi) % 12)
+    return hour if hour > 0 else 12.0
+
+
 def fault(
     kind: str = "none",
     width: float = 0.0,

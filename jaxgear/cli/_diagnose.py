@@ -127,9 +127,9 @@ def run(a) -> None:
         cwru = rec.meta.get("cwru") or {}
         if a.bearing is None and rec.meta.get("fan_end"):
             name = "skf6203"  # a CWRU fan-end fault record: the fan-end bearing
-        faulted = "skf6203" if rec.meta.get("fan_end") else "skf6205"
-        if a.bearing and cwru and cwru.get("bearing") and a.bearing.lower() != faulted:
-            end = "fan-end" if rec.meta.get("fan_end") else "drive-end"
+        faulted = cwru.get("bearing")  # the catalogue's: None for CWRU's NTN bearings
+        if a.bearing and faulted and a.bearing.lower() != faulted:
+            end = "fan-end" if cwru["end"] == "FE" else "drive-end"
             rec.meta.setdefault("notes", []).append(
                 f"CWRU record {cwru['record']}'s fault is in the {end} bearing, the "
                 f"{faulted}; --bearing {a.bearing} reads another bearing's frequencies "

@@ -10,7 +10,6 @@ options with the same meaning.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import re
 import sys
@@ -189,11 +188,13 @@ def build_rig(a: argparse.Namespace):
         # an outer-race fault sits where --fault-clock puts it, else at the centre of the
         # load zone (as in the CWRU @6 records)
         angle = None
-        if kind.race == "outer":
-            angle = jg.load_zone_angle(rig, at) if clock is None else jg.clock_angle(clock)
+        if kind.race == "outer" and clock is None:
+            angle = jg.load_zone_angle(rig, at)
+        elif kind.race == "outer":  # placed by hand: warn where no ball is loaded
+            angle = jg.clock_angle(clock)
             share = jg.static_load_share(rig, at, angle)
             if share < LOADED_SHARE:
-                centre = (3 - jg.load_zone_angle(rig, at) * 6 / math.pi) % 12 or 12
+                centre = jg.clock_hour(jg.load_zone_angle(rig, at))
                 say(f"jaxgear: warning: an outer-race fault at {clock:g} o'clock meets balls "
                     f"carrying {100 * share:.0f} % of the most loaded ball's static load on "
                     f"this rig (its load zone is centred at {centre:.1f} o'clock): it makes "
