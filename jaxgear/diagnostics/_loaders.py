@@ -175,7 +175,7 @@ def _shown(value) -> str:
         return "empty"
     if a.dtype.kind in "US":
         return repr(str(np.ravel(a)[0]))[:40]
-    return f"a {a.dtype.kind == 'V' and 'struct' or a.dtype.name} array"
+    return f"a {'struct' if a.dtype.kind == 'V' else a.dtype.name} array"
 
 
 def _mat(path: pathlib.Path, channel: str | None, fs: float | None) -> Recording:
