@@ -126,6 +126,13 @@ def main() -> None:
         "as the shipped rig has them)",
     )
     ap.add_argument(
+        "--post-background",
+        default=None,
+        help="with --post-modes: also this many background terms per channel's block "
+        "(jaxgear.BackgroundTerm, fitted jointly with the modes; one number per channel, "
+        "e.g. 3,0; default none)",
+    )
+    ap.add_argument(
         "--post-s", type=float, default=1.0, help="s simulated per record, --post-modes"
     )
     ap.add_argument(
@@ -270,6 +277,11 @@ def main() -> None:
     )
     if len(n_post) != len(channels):
         sys.exit("--post-modes needs one number per channel")
+    n_bg = [0] * len(channels)
+    if a.post_background is not None:
+        n_bg = [int(v) for v in a.post_background.split(",")]
+        if a.post_modes is None or len(n_bg) != len(channels):
+            sys.exit("--post-background needs --post-modes and one number per channel")
     if any(n_post):
         t1 = time.perf_counter()
         use = [names.index(m) for m in a.post_records.split(",")]
@@ -281,6 +293,7 @@ def main() -> None:
                 [fitted[k] for k in use],
                 [tuple(targets[k][c] for c in g) for k in use],
                 {dofs[c].split(".")[0]: n_post[c] for c in g},
+                n_background={dofs[c].split(".")[0]: n_bg[c] for c in g},
                 duration=[a.post_s] * len(use),
                 dt=a.dt,
                 fit_level=not fix_level,
@@ -296,6 +309,7 @@ def main() -> None:
             for c in on:
                 b = dofs[c].split(".")[0]
                 r = jg.with_modes(r, b, fitted[use[0]].blocks[b].modes)
+                r = jg.with_background(r, b, fitted[use[0]].blocks[b].background)
             if a.post_level == "fit":
                 r = idf.calibrate_excitation(r, targets[k][0], duration=durations[k], dt=a.dt)
             fitted[k] = r
@@ -367,6 +381,7 @@ def main() -> None:
             "seeds": a.seeds,
             "steps": a.steps,
             "post_modes": n_post,
+            "post_background": n_bg,
             "post_s": a.post_s,
             "post_records": a.post_records,
             "post_by_channel": a.post_by_channel,

@@ -10,7 +10,10 @@ rig *without* the modes::
 
 with ``L = 10^(g0/10)`` the excitation level (the response is linear in the random
 bearing force where that force dominates, as `calibrate_excitation` assumes) and ``N``
-the target's noise PSD. (Welch smears ``H`` over one bin; a mode narrower than a bin is
+the target's noise PSD plus, with ``n_background``, the block's `BackgroundTerm` s:
+``sum_j psd_j b_j^2 / (a_j^2 + b_j^2)`` (`jaxgear.background_psd`), sources the sensor
+reads without the bearing, whose power needs no drive from the pedestal. (Welch
+smears ``H`` over one bin; a mode narrower than a bin is
 rendered slightly wrong, which is why `fit_modes`' result is to be checked on fresh
 seeds through the time-domain filter, as `benchmarks/fit_cwru_rig.py --post-modes` does.)
 
@@ -19,7 +22,9 @@ model dB`` is largest, and after each addition fits every mode and the level by
 bounded least squares (`scipy.optimize.least_squares`, trust-region reflective, the
 Jacobian by JAX forward mode) on the log-PSD residuals: a greedy, peak-picking start
 refined jointly, as modal-analysis tools do (rational-fraction / least-squares complex
-frequency fits). It costs one simulation per record and seconds to minutes of
+frequency fits). With background terms allowed, each step tries a mode and a
+background term at that shortfall peak and keeps the one that lowers the loss more
+(until either budget is spent). It costs one simulation per record and seconds to minutes of
 fitting, so twelve modes per block are cheap where fitting them inside `fit` costs a
 simulation per evaluation.
 
@@ -65,12 +70,15 @@ import scipy.signal
 from jaxgear import (
     DEFAULT_DT,
     DEFAULT_SETTLE,
+    BackgroundTerm,
     ParameterError,
     Rig,
     SensorMode,
+    background_shape,
     make_plan,
     mode_frf,
     set_path,
+    with_background,
     with_modes,
 )
 
@@ -83,6 +91,13 @@ from ._modes import mode_name
 ZETA_BOUNDS = (0.002, 0.3)
 #: Damping ratio a new mode starts with [A].
 ZETA_START = 0.02
+#: Damping ratios of a fitted background term's band [A] (0.005: about one 47 Hz bin
+#: at 5 kHz; 0.5: an octave-wide source).
+BG_ZETA_BOUNDS = (0.005, 0.5)
+#: Damping ratios a new background term starts from (two starts) [A].
+BG_ZETA_STARTS = (0.02, 0.1)
+#: A background term's level bounds, 10 log10 psd [dB re 1 (m/s^2)^2/Hz] [A].
+BG_DB_BOUNDS = (-300.0, 100.0)
 #: Bins of the moving average that locates the next mode's start.
 SMOOTH_BINS = 3
 #: Most residual evaluations of each least-squares solve.
@@ -95,7 +110,8 @@ class ModeFit:
 
     Attributes:
         rigs: each record's rig with the fitted modes on every fitted block (named
-            ``m1, m2, ...`` by frequency) and, where its level was fitted,
+            ``m1, m2, ...`` by frequency), its fitted background terms (``b1, b2,
+            ...``; shared by the records, as the modes are) and, where its level was fitted,
             ``operating.force_psd`` scaled by ``10^(level_db/10)``.
         channels: the label of each fitted channel (``B.res_y``; ``k:B.res_y`` for
             record k when there are several records).
@@ -103,16 +119,16 @@ class ModeFit:
         rms_db: the final rms log-PSD misfit of each channel [dB] (unweighted; less the
             mean for a ``free_gain`` target), in the closed-form model (the simulation it
             was fitted on; check fresh seeds separately).
-        history: the levels-only start, then one entry per greedy step: modes per block
-            and rms per channel.
+        history: the levels-only start, then one entry per greedy step: modes and
+            background terms per block, what was added, and rms per channel.
         converged: the last least-squares solve met its tolerances (not its
             evaluation limit).
         message: the solver's last message.
         freq_bounds_hz: the frequencies the modes were allowed [Hz].
 
-    A mode that ends at a bound (`report`'s ``at_bounds``) is not identified: the fit
-    wanted it beyond what the bounds take as physical. Nor are the two modes of a
-    cancelling pair (`report`'s ``cancelling_pairs``, by block: opposite gains, each
+    A mode or background term that ends at a bound (`report`'s ``at_bounds``) is not
+    identified: the fit wanted it beyond what the bounds take as physical. Nor are the
+    two modes of a cancelling pair (`report`'s ``cancelling_pairs``, by block: opposite gains, each
     within the other's half-power band; `_cancelling_pairs`).
     """
 
@@ -133,9 +149,19 @@ class ModeFit:
     def report(self) -> dict:
         """A JSON-ready summary: modes per block, levels, misfit history, convergence."""
         blocks = dict.fromkeys(c.rpartition(":")[2].split(".")[0] for c in self.channels)
-        modes = {}
+        modes, background = {}, {}
         for b in blocks:
-            held = next(r for r in self.rigs if b in r.blocks).blocks[b].modes
+            block = next(r for r in self.rigs if b in r.blocks).blocks[b]
+            held = block.modes
+            background[b] = {
+                k: {
+                    "freq_hz": float(t.freq_hz),
+                    "zeta": float(t.zeta),
+                    "psd": float(t.psd),
+                    "at_bounds": _bg_at_bounds(t, self.freq_bounds_hz),
+                }
+                for k, t in sorted(block.background.items(), key=lambda kt: float(kt[1].freq_hz))
+            }
             modes[b] = {
                 k: {
                     "freq_hz": float(m.freq_hz),
@@ -147,8 +173,10 @@ class ModeFit:
             }
         n_bound = sum(bool(m["at_bounds"]) for ms in modes.values() for m in ms.values())
         pairs = {b: _cancelling_pairs(ms) for b, ms in modes.items()}
+        bg_bound = sum(bool(t["at_bounds"]) for ts in background.values() for t in ts.values())
         return {
             "modes_at_bounds": n_bound,
+            "background_at_bounds": bg_bound,
             "cancelling_pairs": {b: p for b, p in pairs.items() if p},
             "channels": list(self.channels),
             "level_db": list(self.level_db),
@@ -157,6 +185,7 @@ class ModeFit:
             "converged": self.converged,
             "message": self.message,
             "modes": modes,
+            "background": {b: ts for b, ts in background.items() if ts},
         }
 
 
@@ -201,6 +230,21 @@ def _at_bounds(mode: SensorMode, freq_bounds) -> list[str]:
     return out
 
 
+def _bg_at_bounds(term: BackgroundTerm, freq_bounds) -> list[str]:
+    """The bounds a fitted background term sits at (within 1 %; its level within
+    1 dB)."""
+    f, z = float(term.freq_hz), float(term.zeta)
+    db = 10.0 * math.log10(max(float(term.psd), 1e-300))
+    out = []
+    if f <= 1.01 * freq_bounds[0] or f >= 0.99 * freq_bounds[1]:
+        out.append("freq_hz")
+    if z <= 1.01 * BG_ZETA_BOUNDS[0] or z >= 0.99 * BG_ZETA_BOUNDS[1]:
+        out.append("zeta")
+    if db <= BG_DB_BOUNDS[0] + 1.0 or db >= BG_DB_BOUNDS[1] - 1.0:
+        out.append("psd")
+    return out
+
+
 def _block_of(rig: Rig, target: SpectralTarget) -> str:
     channel = target.channel or rig.sensor
     block, _, dof = channel.partition(".")
@@ -214,7 +258,7 @@ def _centred(d, target):
     return d - np.mean(d) if target.free_gain else d
 
 
-def _counts(n, blocks) -> dict:
+def _counts(n, blocks, what: str = "modes") -> dict:
     def ok(k):
         return isinstance(k, int) and not isinstance(k, bool) and k >= 0
 
@@ -223,7 +267,7 @@ def _counts(n, blocks) -> dict:
     if isinstance(n, dict) and set(n) <= set(blocks) and all(ok(k) for k in n.values()):
         return {b: n.get(b, 0) for b in blocks}  # a block the dict leaves out gets none
     raise ParameterError(
-        f"the number of modes must be an integer >= 0, or a dict of them by block "
+        f"the number of {what} must be an integer >= 0, or a dict of them by block "
         f"(some of {', '.join(blocks)}; a block left out gets none), got {n!r}"
     )
 
@@ -278,6 +322,7 @@ def fit_modes(
     targets,
     n,
     *,
+    n_background=0,
     duration=1.0,
     seed: int = 0,
     dt: float = DEFAULT_DT,
@@ -297,6 +342,8 @@ def fit_modes(
             default channel the rig's sensor). Only their log-PSD terms are fitted (an
             SES-line term of a target is not used).
         n: modes per block: an int for every fitted block, or a dict by block name.
+        n_background: background terms per block (`jaxgear.BackgroundTerm`), as ``n``;
+            default none. The block's existing terms are replaced by the fitted ones.
         duration: simulated seconds [s] per record (after ``settle``), or one per
             record; more averages the model's spectra, whose scatter the fit would
             otherwise learn.
@@ -326,6 +373,7 @@ def fit_modes(
         rec_blocks.append(bs)
     blocks = list(dict.fromkeys(b for bs in rec_blocks for b in bs))
     counts = _counts(n, blocks)
+    bg_counts = _counts(n_background, blocks, "background terms")
     several = len(records) > 1
     labels = [
         [f"{k}:{t.channel or r.sensor}" if several else (t.channel or r.sensor) for t in rec]
@@ -341,20 +389,20 @@ def fit_modes(
                 "(identification.with_excitation), or fit_level=False"
             )
 
-    # one simulation per record, its blocks' modes removed: sensor and pedestal
+    # one simulation per record, its blocks' modes and background removed: sensor and
+    # pedestal
     spectra = []
     for k, (r, rec, bs, d) in enumerate(zip(rigs, records, rec_blocks, durations)):
         base = r
         for b in blocks:
             if b in base.blocks:
-                base = with_modes(base, b, {})
+                base = with_background(with_modes(base, b, {}), b, {})
         dofs = tuple(x for b in bs for x in (f"{b}.res_y", f"{b}.ped_y"))
         plan, dt_used = make_plan(float(d), rec[0].fs, dt=dt, settle=settle, channels=dofs)
         need = max(n for t in rec for n in t.nperseg)
         if plan.n_out < need:
             raise ParameterError(
-                f"duration={d} s gives {plan.n_out} samples (record {k}), fewer than "
-                f"nperseg={need}"
+                f"duration={d} s gives {plan.n_out} samples (record {k}), fewer than nperseg={need}"
             )
         key = jax.random.key(seed + k)  # each record its own draws
         acc, ok = _run(base, key, jnp.asarray(dt_used), plan)
@@ -372,32 +420,43 @@ def fit_modes(
     )
     n_lvl = len(records)
 
+    # theta: [levels] [each block's modes: log f, log zeta, q = 2 zeta gain]
+    # [each block's background terms: log f, log zeta, 10 log10 psd]; sizes: the
+    # (modes, background terms) of each block
     def unpack(theta, sizes):
-        out, k = {}, n_lvl
+        modes, bg, k = {}, {}, n_lvl
         for b in blocks:
-            m = sizes[b]
+            m = sizes[b][0]
             blk = theta[k : k + 3 * m].reshape(m, 3)
             zeta = jnp.exp(blk[:, 1])
-            out[b] = (jnp.exp(blk[:, 0]), zeta, blk[:, 2] / (2.0 * zeta))
+            modes[b] = (jnp.exp(blk[:, 0]), zeta, blk[:, 2] / (2.0 * zeta))
             k += 3 * m
-        return out
+        for b in blocks:
+            m = sizes[b][1]
+            blk = theta[k : k + 3 * m].reshape(m, 3)
+            bg[b] = (jnp.exp(blk[:, 0]), jnp.exp(blk[:, 1]), 10.0 ** (blk[:, 2] / 10.0))
+            k += 3 * m
+        return modes, bg
 
     def model_db(theta, sizes):
         """Per record, per channel, per resolution: the model's dB in band."""
-        modes = unpack(theta, sizes)
+        modes, bg = unpack(theta, sizes)
         out = []
         for k, (rec, bs, spec) in enumerate(zip(records, rec_blocks, spectra)):
             lvl = 10.0 ** (theta[k] / 10.0)
             chans = []
             for t, b, sp in zip(rec, bs, spec):
                 freq, zeta, gain = modes[b]
+                bf, bz, bp = bg[b]
                 parts = []
                 for f, srr, spp, c in sp:
                     h = jnp.zeros_like(c)
                     for i in range(freq.shape[0]):
                         h = h + mode_frf(f, freq[i], zeta[i], gain[i])
-                    p = sensor_psd(srr, spp, c, h)
-                    parts.append(10.0 * jnp.log10(jnp.maximum(lvl * p + t.noise_psd, 1e-300)))
+                    p = lvl * sensor_psd(srr, spp, c, h) + t.noise_psd
+                    for i in range(bf.shape[0]):
+                        p = p + bp[i] * background_shape(f, bf[i], bz[i])
+                    parts.append(10.0 * jnp.log10(jnp.maximum(p, 1e-300)))
                 chans.append(parts)
             out.append(chans)
         return out
@@ -427,8 +486,11 @@ def fit_modes(
         lo = [-np.inf if on else -1e-9 for on in levels]
         hi = [np.inf if on else 1e-9 for on in levels]
         for b in blocks:
-            lo += [math.log(f_lo), math.log(ZETA_BOUNDS[0]), -1.0] * sizes[b]
-            hi += [math.log(f_hi), math.log(ZETA_BOUNDS[1]), 1.0] * sizes[b]
+            lo += [math.log(f_lo), math.log(ZETA_BOUNDS[0]), -1.0] * sizes[b][0]
+            hi += [math.log(f_hi), math.log(ZETA_BOUNDS[1]), 1.0] * sizes[b][0]
+        for b in blocks:
+            lo += [math.log(f_lo), math.log(BG_ZETA_BOUNDS[0]), BG_DB_BOUNDS[0]] * sizes[b][1]
+            hi += [math.log(f_hi), math.log(BG_ZETA_BOUNDS[1]), BG_DB_BOUNDS[1]] * sizes[b][1]
         lo, hi = np.asarray(lo), np.asarray(hi)
         x0 = np.clip(theta, lo + 1e-12, hi - 1e-12)
         key = tuple(sizes.values())
@@ -450,7 +512,7 @@ def fit_modes(
         )
 
     # the levels alone first, from each record's mean gap at no modes
-    sizes = dict.fromkeys(blocks, 0)
+    sizes = {b: (0, 0) for b in blocks}
     theta = np.zeros(n_lvl)
     for k, (rec, dbs) in enumerate(zip(records, model_db(theta, sizes))):
         if levels[k]:
@@ -459,17 +521,25 @@ def fit_modes(
             )
     res = solve(theta, sizes)
     theta = res.x
-    history = [{"modes": dict(sizes), "rms_db": rms(theta, sizes)}]
-    while any(sizes[b] < counts[b] for b in blocks):
-        # one mode at a time, on the worst-fitted channel whose block still lacks modes
+
+    def entry(added=None):
+        e = {"modes": {b: m for b, (m, _) in sizes.items()}}
+        if any(bg_counts.values()):
+            e["background"] = {b: nb for b, (_, nb) in sizes.items()}
+        if added:
+            e["added"] = added
+        return e
+
+    history = [{**entry(), "rms_db": rms(theta, sizes)}]
+
+    def lacks(b):
+        return sizes[b][0] < counts[b] or sizes[b][1] < bg_counts[b]
+
+    while any(lacks(b) for b in blocks):
+        # one term at a time, on the worst-fitted channel whose block still lacks some
         now = history[-1]["rms_db"]
         k, i = max(
-            (
-                (k, i)
-                for k, bs in enumerate(rec_blocks)
-                for i, b in enumerate(bs)
-                if sizes[b] < counts[b]
-            ),
+            ((k, i) for k, bs in enumerate(rec_blocks) for i, b in enumerate(bs) if lacks(b)),
             key=lambda ki: now[labels[ki[0]][ki[1]]],
         )
         b = rec_blocks[k][i]
@@ -477,36 +547,54 @@ def fit_modes(
         model = np.asarray(model_db(theta, sizes)[k][i][0])
         gap = -_centred(model - records[k][i].psd_db[0], records[k][i])
         j = int(np.argmax(np.convolve(gap, np.ones(SMOOTH_BINS) / SMOOTH_BINS, "same")))
-        p_ped = 10.0 ** (theta[k] / 10.0) * float(spp[j])
-        at = n_lvl + 3 * sum(sizes[c] for c in blocks[: blocks.index(b) + 1])
-        lf, lz, q = _start_mode(f[j], gap[j], model[j], p_ped)
-        sizes[b] += 1
-        starts = [np.insert(theta, at, [lf, lz, q]), np.insert(theta, at, [lf, lz, -q])]
-        starts.append(_grid_start(theta, at, f[j], lambda x, s=dict(sizes): residuals(x, s)))
-        results = sorted((solve(x, sizes) for x in starts), key=lambda r: r.cost)
-        valid = [r for r in results if not _paired(unpack(jnp.asarray(r.x), sizes))]
-        if not valid:  # the mode fits only as one of a cancelling pair: not added
-            sizes[b] -= 1
-            counts[b] -= 1
-            history.append({"modes": dict(sizes), "rms_db": history[-1]["rms_db"],
-                            "dropped": f"{b}: a new mode at {f[j]:.0f} Hz made a "
-                                       "cancelling pair from every start"})  # fmt: skip
-            if progress:
-                print(f"modes: {history[-1]['dropped']}: not added", file=sys.stderr)
-            continue
-        res = valid[0]
+        m_b, nb_b = sizes[b]
+        tried = []  # (result, new sizes, kind)
+        if m_b < counts[b]:
+            new = {**sizes, b: (m_b + 1, nb_b)}
+            p_ped = 10.0 ** (theta[k] / 10.0) * float(spp[j])
+            at = n_lvl + 3 * sum(sizes[c][0] for c in blocks[: blocks.index(b) + 1])
+            lf, lz, q = _start_mode(f[j], gap[j], model[j], p_ped)
+            starts = [np.insert(theta, at, [lf, lz, q]), np.insert(theta, at, [lf, lz, -q])]
+            starts.append(_grid_start(theta, at, f[j], lambda x, s=new: residuals(x, s)))
+            results = sorted((solve(x, new) for x in starts), key=lambda r: r.cost)
+            valid = [r for r in results if not _paired(unpack(jnp.asarray(r.x), new)[0])]
+            if valid:
+                tried.append((valid[0], new, "mode"))
+            elif nb_b >= bg_counts[b]:  # the mode fits only as one of a cancelling pair
+                counts[b] -= 1
+                history.append({**entry(), "rms_db": history[-1]["rms_db"],
+                                "dropped": f"{b}: a new mode at {f[j]:.0f} Hz made a "
+                                           "cancelling pair from every start"})  # fmt: skip
+                if progress:
+                    print(f"modes: {history[-1]['dropped']}: not added", file=sys.stderr)
+                continue
+            else:
+                counts[b] = m_b  # no mode fits here without a pair: background only
+        if nb_b < bg_counts[b]:
+            new = {**sizes, b: (m_b, nb_b + 1)}
+            at = n_lvl + 3 * sum(m for m, _ in sizes.values())
+            at += 3 * sum(sizes[c][1] for c in blocks[: blocks.index(b) + 1])
+            p_gap = 10.0 ** (model[j] / 10.0) * (10.0 ** (gap[j] / 10.0) - 1.0)
+            db = float(np.clip(10.0 * math.log10(max(p_gap, 1e-300)), *BG_DB_BOUNDS))
+            starts = [
+                np.insert(theta, at, [math.log(float(f[j])), math.log(z), db])
+                for z in BG_ZETA_STARTS
+            ]
+            best = min((solve(x, new) for x in starts), key=lambda r: r.cost)
+            tried.append((best, new, "background"))
+        res, sizes, kind = min(tried, key=lambda t: t[0].cost)
         theta = res.x
-        history.append({"modes": dict(sizes), "rms_db": rms(theta, sizes)})
+        history.append({**entry(f"{kind} at {f[j]:.0f} Hz ({b})"), "rms_db": rms(theta, sizes)})
         if progress:
             print(
-                "modes "
-                + ", ".join(f"{c} {v}" for c, v in sizes.items())
+                f"{kind} at {f[j]:.0f} Hz: "
+                + ", ".join(f"{c} {m}+{nb}" for c, (m, nb) in sizes.items())
                 + ": rms "
                 + ", ".join(f"{c} {v:.2f} dB" for c, v in history[-1]["rms_db"].items()),
                 file=sys.stderr,
                 flush=True,
             )
-    fitted = unpack(jnp.asarray(theta), sizes)
+    fitted, fitted_bg = unpack(jnp.asarray(theta), sizes)
     modes = {}
     for b, (freq, zeta, gain) in fitted.items():
         order = np.argsort(np.asarray(freq))
@@ -516,11 +604,20 @@ def fit_modes(
             )
             for j, i in enumerate(order)
         }
+    terms = {}
+    for b, (freq, zeta, psd) in fitted_bg.items():
+        order = np.argsort(np.asarray(freq))
+        terms[b] = {
+            mode_name(j, len(order), "b"): BackgroundTerm(
+                freq_hz=float(freq[i]), zeta=float(zeta[i]), psd=float(psd[i])
+            )
+            for j, i in enumerate(order)
+        }
     out, level_db = [], []
     for k, r in enumerate(rigs):
         for b in blocks:
             if b in r.blocks:
-                r = with_modes(r, b, modes[b])
+                r = with_background(with_modes(r, b, modes[b]), b, terms[b])
         lv = float(theta[k]) if levels[k] else 0.0
         if levels[k]:
             r = set_path(r, "operating.force_psd", float(r.operating.force_psd) * 10 ** (lv / 10))

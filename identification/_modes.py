@@ -36,11 +36,12 @@ from ._excite import _run  # one jitted trajectory for both one-shot simulations
 from ._losses import SpectralTarget, _psd_db
 
 
-def mode_name(k: int, n: int) -> str:
+def mode_name(k: int, n: int, prefix: str = "m") -> str:
     """The name of the ``k``-th (from 0) of ``n`` modes, in order of frequency: ``m1``,
     ``m2``, ..., zero-padded to the width of ``n`` (``m01`` .. ``m12``), so that the
-    names sort as the frequencies do (a pytree's dict keys are sorted as strings)."""
-    return f"m{k + 1:0{len(str(n))}d}"
+    names sort as the frequencies do (a pytree's dict keys are sorted as strings).
+    Background terms are named the same way with ``prefix="b"``."""
+    return f"{prefix}{k + 1:0{len(str(n))}d}"
 
 #: Smallest shortfall peak taken for a mode [dB above its surroundings].
 MIN_PROMINENCE_DB = 3.0

@@ -30,6 +30,7 @@ from ._params import load_config as load_config
 from ._params import path_getter as path_getter
 from ._params import set_path as set_path
 from ._params import to_toml as to_toml
+from ._params import with_background as with_background
 from ._params import with_fault as with_fault
 from ._params import with_modes as with_modes
 from ._physics.contact import bearing_force as bearing_force
@@ -55,7 +56,11 @@ from ._physics.geometry import custom_bearing as custom_bearing
 from ._physics.geometry import hertz_kb as hertz_kb
 from ._physics.kinematics import FaultFrequencies as FaultFrequencies
 from ._physics.kinematics import fault_frequencies as fault_frequencies
+from ._physics.sensor import BackgroundTerm as BackgroundTerm
 from ._physics.sensor import SensorMode as SensorMode
+from ._physics.sensor import background_noise as background_noise
+from ._physics.sensor import background_psd as background_psd
+from ._physics.sensor import background_shape as background_shape
 from ._physics.sensor import modal_response as modal_response
 from ._physics.sensor import mode_frf as mode_frf
 from ._physics.slip import KNOTS_PER_REV as KNOTS_PER_REV

@@ -22,7 +22,7 @@ from ._model.rig import Rig
 from ._physics.faults import KIND_TABLE, LocalizedFault
 from ._physics.geometry import PROVENANCE as GEOMETRY_PROVENANCE
 from ._physics.mesh import GearMesh
-from ._physics.sensor import SensorMode, validate_mode
+from ._physics.sensor import BackgroundTerm, SensorMode, validate_background, validate_mode
 from .rigs._registry import DEFAULT_RIG, RIGS
 from .rigs._registry import rig as builtin_rig
 
@@ -74,13 +74,14 @@ UNITS = {
     "spall_start": "fraction of the path of contact",
     "spall_end": "fraction of the path of contact",
     "crack_ratio": "fraction of the tooth pair stiffness lost",
-    "freq_hz": "Hz (sensor mode natural frequency)",
+    "freq_hz": "Hz (sensor mode natural frequency; background term centre)",
     "times": "s (speed profile knots, record time)",
     "factors": "- (speed / shaft_hz at the knots)",
     "sine_depth": "- (relative speed fluctuation)",
     "sine_hz": "Hz (speed fluctuation frequency)",
     "sine_phase": "rad",
-    "zeta": "- (sensor mode damping ratio)",
+    "zeta": "- (damping ratio of a sensor mode or a background term's band)",
+    "psd": "(m/s^2)^2/Hz (background term's one-sided PSD at its centre)",
     "gain": "- (sensor mode gain)",
 }
 
@@ -88,6 +89,8 @@ UNITS = {
 FITTABLE = ("ped_kx", "ped_ky", "ped_cx", "ped_cy", "res_k", "res_c", "bear_c")
 #: Sensor-mode fields trained by default, for every mode a rig has.
 MODE_FITTABLE = ("freq_hz", "zeta", "gain")
+#: Background-term fields trained by default, for every term a rig has.
+BACKGROUND_FITTABLE = ("freq_hz", "zeta", "psd")
 
 
 def fittable_paths(rig: Rig) -> tuple[str, ...]:
@@ -95,7 +98,8 @@ def fittable_paths(rig: Rig) -> tuple[str, ...]:
 
     Every bearing block's pedestal and resonator stiffness and damping (`FITTABLE`)
     and, where the rig has them, the casing modes' stiffness and damping to ground,
-    every sensor mode's frequency, damping and gain (`MODE_FITTABLE`), and the level
+    every sensor mode's frequency, damping and gain (`MODE_FITTABLE`), every
+    background term's centre, damping and level (`BACKGROUND_FITTABLE`), and the level
     of the random bearing excitation when it is on.
     """
     paths = [f"blocks.{b}.{f}" for b in rig.blocks for f in FITTABLE]
@@ -107,7 +111,10 @@ def fittable_paths(rig: Rig) -> tuple[str, ...]:
     for b, block in rig.blocks.items():
         for m in block.modes:
             paths += [f"blocks.{b}.modes.{m}.{f}" for f in MODE_FITTABLE]
+        for t in block.background:
+            paths += [f"blocks.{b}.background.{t}.{f}" for f in BACKGROUND_FITTABLE]
     return tuple(paths)
+
 
 _SKIP = {"name", "a", "b", "dof", "sensor", "table", "torque_dofs"}  # topology, derived data
 # gear geometry fixes the tabulated mesh stiffness: changing it means a new rig
@@ -261,6 +268,8 @@ def provenance(rig: Rig, path: str) -> str:
         return "user fault specification (default: healthy)"
     if ".modes." in path:
         return "[A] structural mode of the sensor path (fitted or user-given)"
+    if ".background." in path:
+        return "[A] background source at the sensor (fitted or user-given)"
     if path.startswith("meshes.") and field in (
         "spall_depth",
         "crack_ratio",
@@ -318,21 +327,46 @@ def with_modes(rig: Rig, block: str, modes: dict[str, SensorMode]) -> Rig:
     return eqx.tree_at(lambda r: r.blocks[block].modes, rig, dict(sorted(modes.items())))
 
 
+def with_background(rig: Rig, block: str, terms: dict[str, BackgroundTerm]) -> Rig:
+    """A copy of ``rig`` whose bearing ``block`` has the background ``terms`` at its
+    sensor (by name; they replace the block's terms; ``{}`` removes them)."""
+    if block not in rig.blocks:
+        raise ParameterError(f"no bearing block {block!r}; blocks: {', '.join(rig.blocks)}")
+    for name, term in terms.items():
+        if not isinstance(term, BackgroundTerm):
+            raise ParameterError(
+                f"blocks.{block}.background.{name} must be a jaxgear.BackgroundTerm, got "
+                f"{type(term).__name__}"
+            )
+        validate_background(f"blocks.{block}.background.{name}", term)
+    return eqx.tree_at(lambda r: r.blocks[block].background, rig, dict(sorted(terms.items())))
+
+
+#: The named sets of a block that a config can add to (structure: a name decides the
+#: parameter paths): field -> (placeholder entry, setter).
+_NAMED_SETS = {
+    "modes": (lambda: SensorMode(freq_hz=1.0), lambda r, b, d: with_modes(r, b, d)),
+    "background": (lambda: BackgroundTerm(freq_hz=1.0), lambda r, b, d: with_background(r, b, d)),
+}
+
+
 def _add_modes(rig: Rig, data: dict) -> Rig:
-    """The sensor modes a config names that ``rig`` lacks, added (a mode is structure:
-    its name decides the parameter paths; its values are then set as any other). A
-    config whose modes of a block share no name with ``rig``'s is another mode set (a
-    refit, e.g. ``m01..m12`` over a rig's ``m1..m3``): it replaces them; one that names
-    some of them edits those and adds the rest."""
+    """The sensor modes and background terms a config names that ``rig`` lacks, added
+    (a mode is structure: its name decides the parameter paths; its values are then set
+    as any other). A config whose modes of a block share no name with ``rig``'s is
+    another mode set (a refit, e.g. ``m01..m12`` over a rig's ``m1..m3``): it replaces
+    them; one that names some of them edits those and adds the rest. Background terms
+    follow the same rule."""
     for block, table in (data.get("blocks") or {}).items():
-        new = (table.get("modes") or {}) if isinstance(table, dict) else {}
-        if block not in rig.blocks or not isinstance(new, dict) or not new:
-            continue  # set_path reports the unknown path
-        have = rig.blocks[block].modes
-        missing = {n: SensorMode(freq_hz=1.0) for n in new if n not in have}
-        if missing:
-            kept = have if set(new) & set(have) else {}
-            rig = with_modes(rig, block, {**kept, **missing})
+        for field, (placeholder, setter) in _NAMED_SETS.items():
+            new = (table.get(field) or {}) if isinstance(table, dict) else {}
+            if block not in rig.blocks or not isinstance(new, dict) or not new:
+                continue  # set_path reports the unknown path
+            have = getattr(rig.blocks[block], field)
+            missing = {n: placeholder() for n in new if n not in have}
+            if missing:
+                kept = have if set(new) & set(have) else {}
+                rig = setter(rig, block, {**kept, **missing})
     return rig
 
 

@@ -15,7 +15,7 @@ from jaxtyping import Array, Float
 
 from .._physics.faults import LocalizedFault, fault
 from .._physics.geometry import BearingGeometry
-from .._physics.sensor import SensorMode
+from .._physics.sensor import BackgroundTerm, SensorMode
 
 
 def _arr(x):
@@ -108,6 +108,9 @@ class PedestalBlock(eqx.Module):
         modes: structural modes between the pedestal and the accelerometer, by name
             (`SensorMode`, ``_physics/sensor.py``): the sensor on this block's sprung
             mass reads them too. None by default (the seed's single resonance).
+        background: random sources this block's accelerometer reads besides the
+            bearing, by name (`BackgroundTerm`, ``_physics/sensor.py``): band-limited
+            noise added to its sensor channel. None by default.
     """
 
     geometry: BearingGeometry
@@ -128,6 +131,9 @@ class PedestalBlock(eqx.Module):
     load_y: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
     speed_ratio: Float[Array, ""] = eqx.field(converter=_arr, default=1.0)
     modes: dict[str, SensorMode] = eqx.field(
+        default_factory=dict, converter=lambda d: dict(sorted(d.items()))
+    )
+    background: dict[str, BackgroundTerm] = eqx.field(
         default_factory=dict, converter=lambda d: dict(sorted(d.items()))
     )
 

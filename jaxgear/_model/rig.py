@@ -18,7 +18,7 @@ from .._errors import ParameterError
 from .._physics.faults import validate_fault
 from .._physics.geometry import check_value, validate_geometry
 from .._physics.mesh import GearMesh
-from .._physics.sensor import validate_mode
+from .._physics.sensor import validate_background, validate_mode
 from .._physics.speed import SpeedProfile, constant_profile, validate_profile
 from .components import Dof, PedestalBlock, PointMass, Spring
 
@@ -173,6 +173,8 @@ def validate_rig(rig: Rig) -> None:
         check_value(f"blocks.{name}.speed_ratio", b.speed_ratio, positive=True)
         for mode_name, mode in b.modes.items():
             validate_mode(f"blocks.{name}.modes.{mode_name}", mode)
+        for term_name, term in b.background.items():
+            validate_background(f"blocks.{name}.background.{term_name}", term)
     for name, m in rig.masses.items():
         check_value(f"masses.{name}.mass", m.mass, positive=True)
     for name, s in rig.links.items():

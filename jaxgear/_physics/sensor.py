@@ -86,3 +86,74 @@ def modal_response(a_p: Float[Array, " n"], dt, modes: dict[str, SensorMode]):
     freq = jnp.fft.rfftfreq(m, d=1.0) / dt  # [Hz]; d in steps keeps the grid exact
     h = sum(mode_frf(freq, md.freq_hz, md.zeta, md.gain) for md in modes.values())
     return jnp.fft.irfft(jnp.fft.rfft(a_p, n=m) * h, n=m)[:n]
+
+
+# -- the background: vibration that reaches the sensor without passing the bearing --
+#
+# A real accelerometer also reads what the bearing model leaves out: the motor, the
+# dynamometer, the coupling, the bench. On CWRU record 97 the sensor modes alone cannot
+# make the record's 0.5-1 kHz power (their drive, the pedestal, is 24 dB below the
+# sensor there: `benchmarks/background_modes_feasibility.py`). A `BackgroundTerm` is
+# such a source in its simplest stationary form: white Gaussian noise through a
+# band-pass resonance, added at the sensor, independent of the bearing and of the
+# other terms. Its one-sided PSD is
+#
+#     S_j(f) = psd_j b^2 / (a^2 + b^2),   a = f_j^2 - f^2,   b = 2 zeta_j f_j f,
+#
+# (|H_k|^2 of `mode_frf` at unit gain): ``psd_j`` at ``f_j``, half-power bandwidth
+# ``2 zeta_j f_j``. Phenomenological: every value is [A] (assumed), to be identified from
+# a measured spectrum (`identification.fit_modes`).
+
+
+class BackgroundTerm(eqx.Module):
+    """One band-limited random source read by a bearing block's accelerometer.
+
+    Attributes:
+        freq_hz: centre frequency [Hz].
+        zeta: damping ratio of its band-pass shape [-], in (0, 1): half-power bandwidth
+            ``2 zeta freq_hz``.
+        psd: one-sided PSD at the centre [(m/s^2)^2/Hz], >= 0.
+    """
+
+    freq_hz: Float[Array, ""] = eqx.field(converter=_arr)
+    zeta: Float[Array, ""] = eqx.field(converter=_arr, default=0.05)
+    psd: Float[Array, ""] = eqx.field(converter=_arr, default=0.0)
+
+
+def validate_background(name: str, term: BackgroundTerm) -> None:
+    """Raise `ParameterError` for a background term that cannot be a random source."""
+    check_value(f"{name}.freq_hz", term.freq_hz, positive=True)
+    check_value(f"{name}.psd", term.psd, nonneg=True)
+    check_value(f"{name}.zeta", term.zeta, positive=True, lt=("1", 1.0))
+
+
+def background_shape(freq, freq_hz, zeta):
+    """``b^2 / (a^2 + b^2)`` of one term at frequencies ``freq`` [Hz]: 1 at the centre,
+    falling off as a resonance's ``|H|^2`` on both sides."""
+    f = jnp.asarray(freq)
+    a, b = freq_hz**2 - f**2, 2.0 * zeta * freq_hz * f
+    return b**2 / (a**2 + b**2)  # freq_hz > 0: never 0 / 0
+
+
+def background_psd(freq, terms: dict[str, BackgroundTerm]):
+    """The one-sided PSD [(m/s^2)^2/Hz] the ``terms`` add at frequencies ``freq`` [Hz]."""
+    f = jnp.asarray(freq, dtype=float)
+    return sum(
+        (t.psd * background_shape(f, t.freq_hz, t.zeta) for t in terms.values()),
+        jnp.zeros_like(f),
+    )
+
+
+def background_noise(key, n: int, fs, terms: dict[str, BackgroundTerm]):
+    """``n`` samples at ``fs`` [Hz] of the terms' summed background [m/s^2]: unit white
+    Gaussian noise shaped in the frequency domain, so its expected periodogram is
+    `background_psd` on the FFT grid (a stationary source: a circular filter, no start
+    transient). The terms are independent, so one draw of their summed PSD is their
+    sum in distribution."""
+    w = jax.random.normal(key, (n,))  # one-sided PSD 2 / fs
+    freq = jnp.fft.rfftfreq(n, d=1.0) * fs
+    power = background_psd(freq, terms) * (fs / 2.0)
+    on = power > 0  # 0 at DC: the double where keeps the gradient of sqrt finite there
+    gain = jnp.where(on, jnp.sqrt(jnp.where(on, power, 1.0)), 0.0)
+    spec = jnp.fft.rfft(w)
+    return jnp.fft.irfft(spec * gain.astype(spec.dtype), n=n)

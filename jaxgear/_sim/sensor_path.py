@@ -1,17 +1,20 @@
-"""The accelerometer channels: the seed's sprung mass plus the modes of its block.
+"""The accelerometer channels: the seed's sprung mass plus the modes of its block,
+plus its block's background.
 
 A channel that is a block's sensor DOF (``B.res_y``) reads, besides that DOF's
 acceleration, the block's `SensorMode` s driven by its pedestal acceleration
-(``B.ped_y``, saved beside the channels for that purpose). Blocks without modes, and
-every other DOF, are read as they are.
+(``B.ped_y``, saved beside the channels for that purpose), and the block's
+`BackgroundTerm` s: seeded noise added at the output rate (`add_background`). Blocks
+without modes or background, and every other DOF, are read as they are.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from .._model.rig import Rig
-from .._physics.sensor import modal_response
+from .._physics.sensor import background_noise, modal_response
 
 
 def _block_of_sensor(rig: Rig, channel: str) -> str | None:
@@ -46,3 +49,20 @@ def read_channels(rig: Rig, channels: tuple[str, ...], ys, dt):
             col = col + modal_response(ys[:, names.index(f"{b}.ped_y")], dt, rig.blocks[b].modes)
         cols.append(col)
     return jnp.stack(cols, axis=1)
+
+
+def add_background(rig: Rig, channels: tuple[str, ...], out, fs, key):
+    """``out`` (samples, channels) at ``fs`` [Hz] with each sensor channel's block
+    background added: block ``B``'s noise is drawn from ``fold_in(key, i)``, ``i`` its
+    place in the rig's blocks, so each block has its own draw and a rig without
+    background is returned unchanged."""
+    cols, changed = [], False
+    for i, c in enumerate(channels):
+        block, _, dof = c.partition(".")
+        col = out[:, i]
+        if dof == "res_y" and block in rig.blocks and rig.blocks[block].background:
+            k = jax.random.fold_in(key, list(rig.blocks).index(block))
+            col = col + background_noise(k, out.shape[0], fs, rig.blocks[block].background)
+            changed = True
+        cols.append(col)
+    return jnp.stack(cols, axis=1) if changed else out
