@@ -70,6 +70,10 @@ FE_PATHS = [f"blocks.fe.{f}" for f in jg.FITTABLE]
 #: stress-free (`jaxgear.StressFreeSpring`: each bearing carries its lever-rule share
 #: whatever the mounts), so the default is no floor; ``--mount-floor 5e7`` restores it.
 MOUNT_FLOOR = 5e7
+#: Post-filter sensor modes and background terms per channel that the shipped rig has
+#: (fitted to record 97 after the structural fit, its level with them: README,
+#: "A background at the sensor").
+POST_MODES, POST_BACKGROUND = 6, 3
 
 
 def _rig_for(base, rec, kind, width):
@@ -121,16 +125,16 @@ def main() -> None:
         "--post-modes",
         default=None,
         help="after the structural fit, refit each channel's block's sensor modes to record "
-        "97 as a linear post-filter (identification.fit_modes), this many per channel "
-        "(one number per channel, DE first, e.g. 16,16; default none: the fit's modes, "
-        "as the shipped rig has them)",
+        f"97 as a linear post-filter (identification.fit_modes), this many per channel "
+        f"(one number per channel, DE first, e.g. 16,16; 0: the structural fit's modes "
+        f"kept; default {POST_MODES} per channel, as the shipped rig has them)",
     )
     ap.add_argument(
         "--post-background",
         default=None,
-        help="with --post-modes: also this many background terms per channel's block "
-        "(jaxgear.BackgroundTerm, fitted jointly with the modes; one number per channel, "
-        "e.g. 3,0; default none)",
+        help="background terms per channel's block fitted with the post-filter modes "
+        "(jaxgear.BackgroundTerm; one number per channel, e.g. 3,0; default "
+        f"{POST_BACKGROUND} per channel, as the shipped rig has them)",
     )
     ap.add_argument(
         "--post-s", type=float, default=1.0, help="s simulated per record, --post-modes"
@@ -141,11 +145,11 @@ def main() -> None:
     ap.add_argument(
         "--post-level",
         choices=("fixed", "fit"),
-        default="fixed",
+        default=None,
         help="fixed: the records' excitation levels stay as the structural fit left them "
         "(measured: fitted with record 97's DE modes alone, the level rises 20 dB and FE "
-        "and the fault records go 15-30 dB off); fit: fitted with the modes, other "
-        "records recalibrated",
+        "and the fault records go 15-30 dB off); fit (default, the shipped rig's): fitted "
+        "with the modes and background, other records recalibrated",
     )
     ap.add_argument(
         "--post-by-channel",
@@ -168,12 +172,15 @@ def main() -> None:
         "or --start: required)",
     )
     a = ap.parse_args()
-    variant = a.post_modes is not None or a.start is not None
-    if variant and (a.out is None or a.json is None):  # never over the shipped rig by default
+    given = [o for o, v in (("--start", a.start), ("--post-modes", a.post_modes),
+                            ("--post-background", a.post_background),
+                            ("--post-level", a.post_level)) if v is not None]  # fmt: skip
+    if given and (a.out is None or a.json is None):  # never over the shipped rig by default
         sys.exit(
-            "--post-modes and --start make a variant of the fit, not the shipped rig: "
+            f"{', '.join(given)} make a variant of the fit, not the shipped rig: "
             "give --out and --json (the defaults are the shipped rig and its report)"
         )
+    a.post_level = a.post_level or "fit"
     a.out = a.out or str(REPO / "jaxgear" / "data" / "cwru_fitted.toml")
     a.json = a.json or str(REPO / "docs" / "fit_cwru_rig.json")
     data = pathlib.Path(a.data) / "cwru"
@@ -272,20 +279,18 @@ def main() -> None:
 
     # sensor modes refitted to record 97 as a linear post-filter, then each record's level
     post = None
-    n_post = (
-        [0] * len(channels) if a.post_modes is None else [int(v) for v in a.post_modes.split(",")]
-    )
-    if len(n_post) != len(channels):
-        sys.exit("--post-modes needs one number per channel")
-    n_bg = [0] * len(channels)
-    if a.post_background is not None:
-        n_bg = [int(v) for v in a.post_background.split(",")]
-        if a.post_modes is None or len(n_bg) != len(channels):
-            sys.exit("--post-background needs --post-modes and one number per channel")
-    if any(n_post):
+    def per_channel(text, default, option):
+        out = [default] * len(channels) if text is None else [int(v) for v in text.split(",")]
+        if len(out) != len(channels) or min(out) < 0:
+            sys.exit(f"{option} needs one number >= 0 per channel")
+        return out
+
+    n_post = per_channel(a.post_modes, POST_MODES, "--post-modes")
+    n_bg = per_channel(a.post_background, POST_BACKGROUND, "--post-background")
+    if any(n_post) or any(n_bg):
         t1 = time.perf_counter()
         use = [names.index(m) for m in a.post_records.split(",")]
-        on = [k for k, c in enumerate(n_post) if c > 0]
+        on = [k for k in range(len(channels)) if n_post[k] or n_bg[k]]
         groups = [[k] for k in on] if a.post_by_channel else [on]
         post, notes, fix_level = {"groups": []}, [], a.post_level == "fixed"
         for g in groups:  # DE first: with --post-by-channel it sets the records' levels

@@ -132,6 +132,15 @@ def add_parser(sub) -> None:
         "a bound (0: none)",
     )
     p.add_argument(
+        "--post-background",
+        type=int,
+        default=None,
+        help="with --post-modes: fit N background terms (jaxgear.BackgroundTerm: "
+        "band-limited noise the sensor reads without the bearing) on each channel's block "
+        "jointly with the modes (default: as many as the block has, so a rig's background "
+        "is refitted, not dropped; 0 removes it)",
+    )
+    p.add_argument(
         "--post-duration",
         type=float,
         default=None,
@@ -479,10 +488,23 @@ def _run(a) -> None:
             f"jaxgear: refitting {a.post_modes} sensor mode(s) per channel as a post-filter "
             f"({a.post_duration:g} s simulated per recording)"
         )
+        blocks = {
+            (t.channel or res.rig.sensor).split(".")[0] for rec in targets for t in rec
+        } & set(res.rig.blocks)
+        n_bg = {
+            b: len(res.rig.blocks[b].background) if a.post_background is None else a.post_background
+            for b in blocks
+        }
+        if any(n_bg.values()):
+            say(
+                "jaxgear: with background terms per block: "
+                + ", ".join(f"{b} {n}" for b, n in sorted(n_bg.items()))
+            )
         mf = fit_modes(
             res.rigs if several else res.rig,
             targets,
             a.post_modes,
+            n_background=n_bg,
             duration=a.post_duration,
             seed=a.seed,
             fit_level=False,
@@ -496,6 +518,12 @@ def _run(a) -> None:
             f"jaxgear: post-filter: {mf.message.rstrip('.')}; {post['modes_at_bounds']} of "
             f"{sum(len(m) for m in post['modes'].values())} modes at a bound and "
             f"{n_pairs} cancelling pair(s) (not identified)"
+            + (
+                f"; {post['background_at_bounds']} of "
+                f"{sum(len(t) for t in post['background'].values())} background terms at a bound"
+                if post["background"]
+                else ""
+            )
         )
     written: list = []  # (temporary, final): renamed only when everything succeeded
     try:
@@ -535,6 +563,8 @@ def _write_outputs(a, recs, xs, rigs, targets, res, written, faults, out_rig, po
             fh.write(f"# the rig of the first record, {os.path.basename(a.measured[0])}\n")
         if post is not None:
             fh.write(f"# sensor modes refitted as a post-filter (--post-modes {a.post_modes})\n")
+            if post["background"]:
+                fh.write("# with background terms fitted jointly (--post-background)\n")
         fh.write(jg.to_toml(out_rig))
     if a.report:
         rep = {
@@ -677,6 +707,13 @@ def _check_options(a) -> None:
         raise ParameterError(f"--modes must be >= 0, got {a.modes}")
     if a.post_modes < 0:
         raise ParameterError(f"--post-modes must be >= 0, got {a.post_modes}")
+    if a.post_background is not None:
+        if a.post_background < 0:
+            raise ParameterError(f"--post-background must be >= 0, got {a.post_background}")
+        if not a.post_modes:
+            raise ParameterError(
+                "--post-background is fitted with the post-filter modes: add --post-modes N"
+            )
     if a.post_duration is not None:
         if not (math.isfinite(a.post_duration) and a.post_duration > 0):
             raise ParameterError(

@@ -165,8 +165,11 @@ def _start_theta(space: ParamSpace, start, rigs) -> np.ndarray:
             f"start must hold one value per parameter ({space.size}: "
             f"{', '.join(space.paths)}), got shape {values.shape}"
         )
-    if not np.all(np.isfinite(values) & (values > 0)):
-        raise ParameterError(f"{'start values' if given else whose} must be positive and finite")
+    if not np.all(np.isfinite(values) & (values / space.reference > 0)):
+        raise ParameterError(
+            f"{'start values' if given else whose} must be finite and of the reference's "
+            "sign (positive, but a sensor mode's gain keeps its sign)"
+        )
     for p, v, lo, hi in zip(space.paths, values, space.lower, space.upper):
         if not lo * (1 - 1e-12) <= v <= hi * (1 + 1e-12):
             fix = "param_space(bounds=...) sets the box" if given else (

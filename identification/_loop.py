@@ -61,7 +61,7 @@ def _load_checkpoint(path: pathlib.Path, paths: tuple[str, ...], method: str) ->
 def _scaled_gradient(grad, value, theta, space: ParamSpace) -> float:
     """max_i |g_i| / F, leaving out components that push against a bound."""
     g, th = np.asarray(grad, dtype=float), np.asarray(theta, dtype=float)
-    lo, hi = np.log(space.lower / space.reference), np.log(space.upper / space.reference)
+    lo, hi = space.theta_bounds()
     blocked = ((th <= lo + 1e-12) & (g > 0)) | ((th >= hi - 1e-12) & (g < 0))
     g = np.where(blocked, 0.0, g)
     return float(np.max(np.abs(g))) / max(abs(float(value)), 1e-300)

@@ -1,8 +1,10 @@
 """Which parameters train, and the unconstrained coordinates they train in.
 
 Every trained quantity is a positive stiffness, damping, level or size (a fault's
-slot width ``blocks.B.fault.width``), so a fit moves
-``theta = log(value / reference)``: positivity holds by construction, one learning
+slot width ``blocks.B.fault.width``), or a sensor mode's gain, whose sign is structure
+(a mode that adds power, or takes it away through its cross term with the seed's
+resonator), so a fit moves ``theta = log(value / reference)``: positivity (the
+reference's sign) holds by construction, one learning
 rate suits stiffnesses of 1e9 N/m and dampings of 1e2 N s/m alike, and a step in
 ``theta`` is a relative change. Box bounds (a search range, not physics) clip
 ``theta``.
@@ -94,8 +96,13 @@ class ParamSpace:
         """Coordinates of physical values."""
         return np.log(np.asarray(values, dtype=float) / self.reference)
 
+    def theta_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The search box in theta (a negative reference's box is mirrored)."""
+        a, b = np.log(self.lower / self.reference), np.log(self.upper / self.reference)
+        return np.minimum(a, b), np.maximum(a, b)
+
     def clip(self, theta):
-        lo, hi = np.log(self.lower / self.reference), np.log(self.upper / self.reference)
+        lo, hi = self.theta_bounds()
         return jnp.clip(theta, lo, hi)
 
     @property
@@ -123,6 +130,12 @@ class ParamSpace:
         return [UNITS.get(split_record(p)[0].rsplit(".", 1)[-1], "-") for p in self.paths]
 
 
+def _signed(path: str) -> bool:
+    """A sensor mode's gain: fitted at its sign (module docstring)."""
+    parts = split_record(path)[0].split(".")
+    return len(parts) == 5 and parts[2] == "modes" and parts[4] == "gain"
+
+
 def _positive_scalar(rig: Rig, path: str, what: str = "") -> float:
     v = np.asarray(get_path(rig, path))  # raises a named error for unknown paths
     if not np.issubdtype(v.dtype, np.floating):
@@ -130,6 +143,11 @@ def _positive_scalar(rig: Rig, path: str, what: str = "") -> float:
     if v.size != 1 and not np.all(v == v.ravel()[0]):
         raise ParameterError(f"{path} holds {v.size} different values; fit a scalar")
     v = float(v.ravel()[0])
+    if _signed(path):
+        if not (np.isfinite(v) and v != 0):
+            raise ParameterError(f"{path}{what} = {v!r}: a mode's gain is fitted at its "
+                                 "sign, so it must be nonzero")  # fmt: skip
+        return v
     if not (np.isfinite(v) and v > 0):
         raise ParameterError(f"{path}{what} = {v!r}: only positive parameters can be fitted")
     return v
@@ -215,7 +233,7 @@ def param_space(
         vals = []
         for j, r in enumerate(rigs):
             v = np.asarray(get_path(r, base), dtype=float).ravel()
-            if v.size and np.isfinite(v[0]) and v[0] > 0:
+            if v.size and np.isfinite(v[0]) and (v[0] > 0 or (_signed(base) and v[0] != 0)):
                 vals.append((j, _positive_scalar(r, base, f" in record {j}")))
         if not vals:
             _positive_scalar(rigs[0], base, " in record 0")  # raises the named error
@@ -230,15 +248,20 @@ def param_space(
         caps.append(min(_upper_cap(rigs[j], base) for j, _ in vals))
         records.append(tuple(j for j, _ in vals))
     ref = np.asarray(ref)
+    mag, sign = np.abs(ref), np.sign(ref)
     floors = np.array([_lower_floor(split_record(p)[0]) for p in paths])
-    lo = np.maximum(ref / DEFAULT_RANGE, np.minimum(floors, ref))
-    hi = np.minimum(ref * DEFAULT_RANGE, np.maximum(caps, ref))
+    lo = np.maximum(mag / DEFAULT_RANGE, np.minimum(floors, mag))  # magnitudes
+    hi = np.minimum(mag * DEFAULT_RANGE, np.maximum(caps, mag))
+    lo, hi = np.where(sign > 0, lo, -hi), np.where(sign > 0, hi, -lo)  # signed, lo < hi
     for p, (a, b) in (bounds or {}).items():
         if p not in paths:
             raise ParameterError(f"bounds given for {p!r}, which is not fitted")
         i = paths.index(p)
-        if not (0 < a < b) or not (a <= ref[i] <= b):
-            raise ParameterError(f"bounds for {p}: need 0 < low <= start {ref[i]:g} <= high")
+        if not (a < b and a * ref[i] > 0 and b * ref[i] > 0 and a <= ref[i] <= b):
+            raise ParameterError(
+                f"bounds for {p}: need low <= start {ref[i]:g} <= high, both of the start's "
+                "sign (0 < low for a positive parameter)"
+            )
         lo[i], hi[i] = a, b
     if rigs is None:
         return ParamSpace(paths, ref, lo, hi)

@@ -319,6 +319,10 @@ def _conflicts(f):
         # 2: options of a mode that is off
         ([*fit, "--post-duration", "1"],
          "--post-duration applies to --post-modes only: add --post-modes N or drop it"),
+        ([*fit, "--post-background", "2"],
+         "--post-background is fitted with the post-filter modes: add --post-modes N"),
+        ([*fit, "--post-modes", "2", "--post-background", "-1"],
+         "--post-background must be >= 0, got -1"),
         ([*fit, "--method", "lm", "--lr", "0.1"],
          "--lr applies to --method adam only (--method is lm): drop --lr"),
         ([*fit, "--method", "lbfgs", "--lr", "0.1"],

@@ -83,7 +83,7 @@ def test_fit_and_its_helpers_name_bad_arguments(tmp_path):
         (lambda: idf.fit(rig, target, start=space.reference * [1000, 1], **kw), "outside its"),
         (lambda: idf.fit(rig, target, start=1.0, **kw), "one value per parameter"),
         (lambda: idf.fit(rig, target, start=["a", "b"], **kw), "start must be 2 numbers"),
-        (lambda: idf.fit(rig, target, start=[-1.0, 1.0], **kw), "positive and finite"),
+        (lambda: idf.fit(rig, target, start=[-1.0, 1.0], **kw), "of the reference.s sign"),
         (lambda: idf.fit(rig, x, **kw), "target must be a SpectralTarget"),
         (lambda: idf.fit(None, target, **kw), "rig must be a Rig"),
         (lambda: idf.fit(rig, target, **{**kw, "space": None}), "space must be a ParamSpace"),
@@ -744,6 +744,7 @@ def test_fit_cli_post_modes_writes_the_refitted_rig(data_dir, tmp_path, capsys, 
     assert _cli([*argv, "--report", "r.json", "--post-modes", "3"]) == 0
     assert seen["n"] == 3 and seen["kw"]["fit_level"] is False
     assert seen["kw"]["duration"] == 1.0
+    assert seen["kw"]["n_background"] == {"de": 0}  # as many as the block has: none
     err = capsys.readouterr().err
     assert "post-filter de.res_y: rms 5.00 -> 2.00 dB" in err
     assert "0 of 1 modes at a bound and 0 cancelling pair(s) (not identified)" in err
@@ -758,6 +759,10 @@ def test_fit_cli_post_modes_writes_the_refitted_rig(data_dir, tmp_path, capsys, 
     assert "--post-duration 0.05 s" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
     assert _cli([*argv, "--post-modes", "-1"]) == 2
+    capsys.readouterr()
+    assert _cli([*argv, "--post-modes", "3", "--post-background", "2"]) == 0
+    assert seen["kw"]["n_background"] == {"de": 2}
+    assert "with background terms per block: de 2" in capsys.readouterr().err
 
 
 def test_the_default_start_reads_a_fault_width_a_stack_of_one():

@@ -297,3 +297,27 @@ def test_fit_modes_on_a_shape_only_target_finds_the_modes(two_mode_record):
     assert res.rms_db["de.res_y"] < 1.5, res.rms_db
     got = sorted(float(m.freq_hz) for m in res.rig.blocks["de"].modes.values())
     assert got == pytest.approx([3000.0, 6500.0], rel=0.01)
+
+
+def test_a_negative_mode_gain_is_fitted_at_its_sign():
+    """A mode that takes power away has a negative gain (fit_modes finds such modes): the
+    parameter space moves its magnitude in log coordinates, keeps the sign, mirrors the
+    default box and refuses a box or a start of the other sign."""
+    import identification as idf
+
+    rig = jg.with_modes(jg.rig("cwru"), "de", {"m1": SensorMode(4100.0, 0.02, -3.0)})
+    path = "blocks.de.modes.m1.gain"
+    space = idf.param_space(rig)  # the default paths include the gain
+    i = space.paths.index(path)
+    assert space.lower[i] == pytest.approx(-300.0) and space.upper[i] == pytest.approx(-0.03)
+    theta = np.zeros(space.size)
+    theta[i] = np.log(2.0)
+    assert float(space.apply(rig, jnp.asarray(theta)).blocks["de"].modes["m1"].gain) == \
+        pytest.approx(-6.0)  # fmt: skip
+    lo, hi = space.theta_bounds()
+    assert lo[i] == pytest.approx(-np.log(100)) and hi[i] == pytest.approx(np.log(100))
+    assert float(space.clip(jnp.full(space.size, 9.0))[i]) == pytest.approx(np.log(100))
+    with pytest.raises(jg.ParameterError, match="sign"):
+        idf.param_space(rig, [path], bounds={path: (0.1, 10.0)})
+    with pytest.raises(jg.ParameterError, match="nonzero"):
+        idf.param_space(jg.set_path(rig, path, 0.0), [path])
