@@ -287,10 +287,11 @@ def main() -> None:
 
     n_post = per_channel(a.post_modes, POST_MODES, "--post-modes")
     n_bg = per_channel(a.post_background, POST_BACKGROUND, "--post-background")
-    if any(n_post) or any(n_bg):
+    n_bg = [b if m else 0 for m, b in zip(n_post, n_bg)]  # a channel's modes kept: no refit
+    if any(n_post):
         t1 = time.perf_counter()
         use = [names.index(m) for m in a.post_records.split(",")]
-        on = [k for k in range(len(channels)) if n_post[k] or n_bg[k]]
+        on = [k for k, m in enumerate(n_post) if m > 0]
         groups = [[k] for k in on] if a.post_by_channel else [on]
         post, notes, fix_level = {"groups": []}, [], a.post_level == "fixed"
         for g in groups:  # DE first: with --post-by-channel it sets the records' levels

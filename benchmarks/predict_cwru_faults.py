@@ -21,8 +21,8 @@ of ``--duration`` seconds, and the simulated one the median over the seeds. The
 measured verdict and kurtogram band are the whole record's (the most reliable reading).
 
 ``--background healthy`` is a diagnostic, not a model: the rig's random bearing force
-is turned off and the healthy record 97 (decimated to the record's rate) is added at the
-sensor, to see where the simulated impacts would stand out over a background that does
+and its drive-end background terms are turned off and the healthy record 97 (decimated
+to the record's rate) is added at the sensor, to see where the simulated impacts would stand out over a background that does
 not come through the bearing (README, "Predictions at the known size").
 
 ``--width-mm`` gives every record that slot width instead (what a size fitted from the
@@ -111,6 +111,7 @@ def predict(rig, data: pathlib.Path, records=tuple(FILES), duration: float = 1.0
         ]
         if background == "healthy":
             r = jg.set_path(r, "operating.force_psd", 0.0)
+            r = jg.with_background(r, "de", {})  # record 97 stands for all of it
             bg = healthy_background(data, rec.fs)
             if bg.size < len(seeds) * m:
                 raise SystemExit("record 97 is too short for that many seeds at --duration")

@@ -14,15 +14,18 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.optimize
 
 from jaxgear import (
     DEFAULT_DT,
     DEFAULT_SETTLE,
     ParameterError,
     Rig,
+    background_psd,
     make_plan,
     set_path,
     trajectory,
+    with_background,
 )
 
 from ._losses import SpectralTarget, _psd_db
@@ -56,7 +59,11 @@ def calibrate_excitation(
     """The rig with ``operating.force_psd`` scaled so that its mean log-PSD over the
     target's band equals the measured one (one simulation; the response is linear
     in the force where the excitation dominates), read at the target's channel
-    (default the rig's sensor).
+    (default the rig's sensor). A background at that sensor (`jaxgear.BackgroundTerm`)
+    does not scale with the force: the rig is simulated without it and the level
+    solved from ``mean 10 log10(L S_sim + S_background) = mean measured`` (if the
+    background alone stands above the record, the force's level falls 200 dB: its
+    bottom).
 
     Args:
         rig: a rig with the excitation on (`with_excitation`).
@@ -83,11 +90,30 @@ def calibrate_excitation(
             f"duration={duration} s gives {plan.n_out} samples, fewer than "
             f"nperseg={target.nperseg[0]}"
         )
-    acc, ok = _run(rig, jax.random.key(seed), jnp.asarray(dt_used), plan)
+    block, _, dof = channel.partition(".")
+    terms = rig.blocks[block].background if dof == "res_y" and block in rig.blocks else {}
+    base = with_background(rig, block, {}) if terms else rig
+    acc, ok = _run(base, jax.random.key(seed), jnp.asarray(dt_used), plan)
     if not bool(ok):
         return rig
     n = target.nperseg[0]
-    _, db = _psd_db(acc[:, 0], target.fs, min(n, acc.shape[0]))
-    gap = float(np.mean(target.psd_db[0]) - np.mean(np.asarray(db)[target.masks[0]]))
+    f, db = _psd_db(acc[:, 0], target.fs, min(n, acc.shape[0]))
+    mask = target.masks[0]
+    want = float(np.mean(target.psd_db[0]))
+    gap = want - float(np.mean(np.asarray(db)[mask]))  # no background: the level's gap
+    if terms:
+        s = 10.0 ** (np.asarray(db)[mask] / 10.0)
+        bg = np.asarray(background_psd(np.asarray(f)[mask], terms))
+
+        def excess(g):  # mean dB of L S + B less the measured; rises with g
+            return float(np.mean(10.0 * np.log10(10.0 ** (g / 10.0) * s + bg + 1e-300))) - want
+
+        lo, hi = -200.0, gap + 10.0  # at hi, L S alone already stands 10 dB over
+        if excess(lo) >= 0:
+            gap = lo
+        else:
+            while excess(hi) < 0:
+                hi += 10.0
+            gap = float(scipy.optimize.brentq(excess, lo, hi, xtol=1e-6))
     psd = float(np.asarray(rig.operating.force_psd)) * 10.0 ** (gap / 10.0)
     return set_path(rig, "operating.force_psd", psd)

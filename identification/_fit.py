@@ -171,7 +171,7 @@ def _start_theta(space: ParamSpace, start, rigs) -> np.ndarray:
             "sign (positive, but a sensor mode's gain keeps its sign)"
         )
     for p, v, lo, hi in zip(space.paths, values, space.lower, space.upper):
-        if not lo * (1 - 1e-12) <= v <= hi * (1 + 1e-12):
+        if not lo - 1e-12 * abs(lo) <= v <= hi + 1e-12 * abs(hi):
             fix = "param_space(bounds=...) sets the box" if given else (
                 "build the space on the rig you fit, or give start")  # fmt: skip
             raise ParameterError(
@@ -527,7 +527,7 @@ def fit(
         paths=space.paths,
         initial=space.values(theta0),
         fitted=fitted,
-        std=rel_std * fitted,
+        std=rel_std * np.abs(fitted),  # a negative mode gain's std is positive too
         rel_std=rel_std,
         status=status,
         eigenvalues=lam_f,

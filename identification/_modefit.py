@@ -322,7 +322,7 @@ def fit_modes(
     targets,
     n,
     *,
-    n_background=0,
+    n_background=None,
     duration=1.0,
     seed: int = 0,
     dt: float = DEFAULT_DT,
@@ -343,7 +343,9 @@ def fit_modes(
             SES-line term of a target is not used).
         n: modes per block: an int for every fitted block, or a dict by block name.
         n_background: background terms per block (`jaxgear.BackgroundTerm`), as ``n``;
-            default none. The block's existing terms are replaced by the fitted ones.
+            default as many as each block has (none on a rig without), so a refit keeps
+            a rig's background; 0 removes it. The block's existing terms are replaced
+            by the fitted ones.
         duration: simulated seconds [s] per record (after ``settle``), or one per
             record; more averages the model's spectra, whose scatter the fit would
             otherwise learn.
@@ -373,6 +375,10 @@ def fit_modes(
         rec_blocks.append(bs)
     blocks = list(dict.fromkeys(b for bs in rec_blocks for b in bs))
     counts = _counts(n, blocks)
+    if n_background is None:
+        n_background = {
+            b: len(next(r for r in rigs if b in r.blocks).blocks[b].background) for b in blocks
+        }
     bg_counts = _counts(n_background, blocks, "background terms")
     several = len(records) > 1
     labels = [
@@ -560,16 +566,15 @@ def fit_modes(
             valid = [r for r in results if not _paired(unpack(jnp.asarray(r.x), new)[0])]
             if valid:
                 tried.append((valid[0], new, "mode"))
-            elif nb_b >= bg_counts[b]:  # the mode fits only as one of a cancelling pair
+            else:  # the mode fits only as one of a cancelling pair: one mode fewer
                 counts[b] -= 1
                 history.append({**entry(), "rms_db": history[-1]["rms_db"],
                                 "dropped": f"{b}: a new mode at {f[j]:.0f} Hz made a "
                                            "cancelling pair from every start"})  # fmt: skip
                 if progress:
                     print(f"modes: {history[-1]['dropped']}: not added", file=sys.stderr)
-                continue
-            else:
-                counts[b] = m_b  # no mode fits here without a pair: background only
+                if nb_b >= bg_counts[b]:
+                    continue  # else a background term is tried there
         if nb_b < bg_counts[b]:
             new = {**sizes, b: (m_b, nb_b + 1)}
             at = n_lvl + 3 * sum(m for m, _ in sizes.values())

@@ -154,22 +154,24 @@ def _positive_scalar(rig: Rig, path: str, what: str = "") -> float:
 
 
 def _lower_floor(path: str) -> float:
-    """Physical floor of a parameter: a sensor mode's damping ratio stays at least
-    `ZETA_FLOOR` (lighter, its peak is narrower than a Welch bin and rings longer than
-    the simulated record: the fit then trades gain against damping in one bin)."""
+    """Physical floor of a parameter: a sensor mode's or a background term's damping
+    ratio stays at least `ZETA_FLOOR` (lighter, its peak is narrower than a Welch bin and
+    rings longer than the simulated record: the fit then trades gain against damping in
+    one bin)."""
     parts = path.split(".")
-    if len(parts) == 5 and parts[2] == "modes" and parts[4] == "zeta":
+    if len(parts) == 5 and parts[2] in ("modes", "background") and parts[4] == "zeta":
         return ZETA_FLOOR
     return 0.0
 
 
 def _upper_cap(rig: Rig, path: str) -> float:
     """Physical ceiling of a parameter: a fault slot stays narrower than half a ball; a
-    sensor mode stays a resonance (damping ratio at most `ZETA_CAP`)."""
+    sensor mode stays a resonance, a background term a band (damping ratio at most
+    `ZETA_CAP`)."""
     parts = path.split(".")
     if len(parts) == 4 and parts[0] == "blocks" and parts[2] == "fault" and parts[3] == "width":
         return 0.5 * float(np.asarray(rig.blocks[parts[1]].geometry.d_ball))
-    if len(parts) == 5 and parts[2] == "modes" and parts[4] == "zeta":
+    if len(parts) == 5 and parts[2] in ("modes", "background") and parts[4] == "zeta":
         return ZETA_CAP
     return np.inf
 
@@ -187,7 +189,8 @@ def param_space(
             (module docstring: which records a path is shared by). Default paths of
             a list: the first rig's fittable paths, the excitation level per record
             (``operating.force_psd@k``).
-        paths: dotted paths; each must name a positive scalar of the rig.
+        paths: dotted paths; each must name a positive scalar of the rig (a sensor
+            mode's gain: a nonzero one, fitted at its sign).
         bounds: optional {path: (low, high)} search box [SI]; the default box is a
             factor `DEFAULT_RANGE` either side of the starting value (a fault width
             at most half the ball diameter).

@@ -111,8 +111,9 @@ def fittable_paths(rig: Rig) -> tuple[str, ...]:
     for b, block in rig.blocks.items():
         for m in block.modes:
             paths += [f"blocks.{b}.modes.{m}.{f}" for f in MODE_FITTABLE]
-        for t in block.background:
-            paths += [f"blocks.{b}.background.{t}.{f}" for f in BACKGROUND_FITTABLE]
+        for t, term in block.background.items():
+            if float(np.asarray(term.psd)) > 0:  # a silent term has no spectrum to fit
+                paths += [f"blocks.{b}.background.{t}.{f}" for f in BACKGROUND_FITTABLE]
     return tuple(paths)
 
 

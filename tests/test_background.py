@@ -48,44 +48,59 @@ def test_background_noise_has_the_closed_form_psd():
     for lo, hi in ((700, 1100), (2800, 3200)):
         sel = (f >= lo) & (f <= hi)
         assert p[sel].sum() == pytest.approx(m[sel].sum(), rel=0.03)
-    # differentiable in every field
-    g = jax.grad(lambda fr: jnp.sum(jg.background_noise(jax.random.key(4), 4096, FS,
-                                                          {"a": BackgroundTerm(fr, 0.03, 1e-2)})
-                                    ** 2))(3000.0)  # fmt: skip
-    assert np.isfinite(float(g)) and float(g) != 0.0
+    # differentiable in every field, finite at the DC bin where the PSD is 0
+    def energy(fr, z, level):
+        terms = {"a": BackgroundTerm(fr, z, level)}
+        return jnp.sum(jg.background_noise(jax.random.key(4), 4096, FS, terms) ** 2)
+
+    with jax.enable_x64(True):
+        g = jax.grad(energy, argnums=(0, 1, 2))(3000.0, 0.03, 1e-2)
+    assert all(np.isfinite(float(v)) and float(v) != 0.0 for v in g), g
+    # float32 in, float32 out (the simulator's float32 precision)
+    x32 = jg.background_noise(jax.random.key(4), 64, FS, terms, jnp.float32)
+    assert x32.dtype == jnp.float32 and bool(jnp.all(jnp.isfinite(x32)))
 
 
 @pytest.fixture(scope="module")
 def cwru_runs():
-    """Short CWRU runs on seed 3: the rig as built, with a silent term, and with a live
-    term on the drive end (both channels saved)."""
+    """Short CWRU runs on seed 3: the rig as built, with a silent term, with a live
+    term on the drive end, and with the same term on both ends (both channels saved)."""
+    from jaxgear._sim.sensor_path import BACKGROUND_STREAM
+
     with jax.enable_x64(True):
         base = jg.rig("cwru")
         term = BackgroundTerm(2000.0, 0.1, 1e-3)
         silent = jg.with_background(base, "de", {"b1": BackgroundTerm(2000.0, 0.1, 0.0)})
         live = jg.with_background(base, "de", {"b1": term})
+        both = jg.with_background(live, "fe", {"b1": term})
         kw = dict(duration=0.05, fs=FS, seed=3, channels=("fe.res_y",))
         runs = {n: jg.simulate(r, **kw) for n, r in
-                (("base", base), ("silent", silent), ("live", live))}  # fmt: skip
-        # the draw the simulator must add: seed 3's key, fold 2 (slips use the key,
-        # the bearing force fold 1), then the block's place in the rig
-        key = jax.random.fold_in(jax.random.fold_in(jax.random.key(3), 2),
-                                 list(base.blocks).index("de"))  # fmt: skip
+                (("base", base), ("silent", silent), ("live", live), ("both", both))}  # fmt: skip
+        # the draw the simulator must add: seed 3's key folded with the background's tag
+        # (slips use the key, the bearing force fold 1), then the block's place in the rig
         n = runs["base"].accel.shape[0]
-        want = np.asarray(jg.background_noise(key, n, FS, {"b1": term}))
+        want = {}
+        for b in ("de", "fe"):
+            key = jax.random.fold_in(jax.random.fold_in(jax.random.key(3), BACKGROUND_STREAM),
+                                     list(base.blocks).index(b))  # fmt: skip
+            want[b] = np.asarray(jg.background_noise(key, n, FS, {"b1": term}))
     return runs, want
 
 
 def test_the_simulator_adds_exactly_the_seeded_draw_to_its_block_sensor(cwru_runs):
     runs, want = cwru_runs
-    base, live = runs["base"], runs["live"]
+    base, live, both = runs["base"], runs["live"], runs["both"]
     peak = np.abs(base.accel).max()
     np.testing.assert_allclose(runs["silent"].accel, base.accel, rtol=0, atol=1e-9 * peak)
-    np.testing.assert_allclose(live.accel - base.accel, want, rtol=0, atol=1e-9 * peak)
-    assert np.std(want) > 0.01 * np.std(base.accel)  # the term is not negligible here
+    np.testing.assert_allclose(live.accel - base.accel, want["de"], rtol=0, atol=1e-9 * peak)
+    assert np.std(want["de"]) > 0.01 * np.std(base.accel)  # the term is not negligible here
     fe = "fe.res_y"  # the other block's sensor reads no drive-end background
-    np.testing.assert_allclose(live.channels[fe], base.channels[fe], rtol=0,
-                               atol=1e-9 * np.abs(base.channels[fe]).max())  # fmt: skip
+    fe_peak = np.abs(base.channels[fe]).max()
+    np.testing.assert_allclose(live.channels[fe], base.channels[fe], rtol=0, atol=1e-9 * fe_peak)
+    # the same term on both blocks: each its own draw
+    np.testing.assert_allclose(both.channels[fe] - base.channels[fe], want["fe"], rtol=0,
+                               atol=1e-9 * fe_peak)  # fmt: skip
+    assert abs(np.corrcoef(want["de"], want["fe"])[0, 1]) < 0.2
 
 
 def test_background_survives_toml_is_validated_and_fittable():
@@ -146,6 +161,22 @@ def test_fit_modes_recovers_a_known_background_term_beside_a_mode(mode_and_backg
     m = res.rig.blocks["de"].modes["m1"]
     assert float(m.freq_hz) == pytest.approx(3000.0, rel=0.01)
     assert float(m.gain) == pytest.approx(4.0, rel=0.3)
+
+
+def test_calibrating_the_force_beside_a_background_solves_for_its_level(
+    mode_and_background_record,
+):
+    """`calibrate_excitation` on the true rig at twice its force PSD returns the true
+    level: the background does not scale with the force, so the level is solved with it
+    added, not scaled by the mean gap (which counts the background's power as the
+    force's)."""
+    import identification as idf
+
+    truth, _, target, _, _ = mode_and_background_record
+    with jax.enable_x64(True):
+        doubled = jg.set_path(truth, "operating.force_psd", 2.0)
+        got = float(idf.calibrate_excitation(doubled, target, duration=0.2).operating.force_psd)
+    assert 10 * np.log10(got) == pytest.approx(0.0, abs=0.6), got
 
 
 def test_fitted_background_holds_on_a_fresh_seed(mode_and_background_record):

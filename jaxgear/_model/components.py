@@ -110,7 +110,7 @@ class PedestalBlock(eqx.Module):
             mass reads them too. None by default (the seed's single resonance).
         background: random sources this block's accelerometer reads besides the
             bearing, by name (`BackgroundTerm`, ``_physics/sensor.py``): band-limited
-            noise added to its sensor channel. None by default.
+            noise added to its sensor channel. Empty by default.
     """
 
     geometry: BearingGeometry

@@ -137,21 +137,23 @@ def background_shape(freq, freq_hz, zeta):
 
 def background_psd(freq, terms: dict[str, BackgroundTerm]):
     """The one-sided PSD [(m/s^2)^2/Hz] the ``terms`` add at frequencies ``freq`` [Hz]."""
-    f = jnp.asarray(freq, dtype=float)
+    f = jnp.asarray(freq)
+    f = f if jnp.issubdtype(f.dtype, jnp.floating) else f.astype(float)
     return sum(
         (t.psd * background_shape(f, t.freq_hz, t.zeta) for t in terms.values()),
         jnp.zeros_like(f),
     )
 
 
-def background_noise(key, n: int, fs, terms: dict[str, BackgroundTerm]):
-    """``n`` samples at ``fs`` [Hz] of the terms' summed background [m/s^2]: unit white
-    Gaussian noise shaped in the frequency domain, so its expected periodogram is
-    `background_psd` on the FFT grid (a stationary source: a circular filter, no start
-    transient). The terms are independent, so one draw of their summed PSD is their
-    sum in distribution."""
-    w = jax.random.normal(key, (n,))  # one-sided PSD 2 / fs
-    freq = jnp.fft.rfftfreq(n, d=1.0) * fs
+def background_noise(key, n: int, fs, terms: dict[str, BackgroundTerm], dtype=None):
+    """``n`` samples at ``fs`` [Hz] of the terms' summed background [m/s^2] (``dtype``:
+    default JAX's float): unit white Gaussian noise shaped in the frequency domain, so
+    its expected periodogram is `background_psd` on the FFT grid's interior bins (a
+    stationary source: a circular filter, no start transient). The terms are
+    independent, so one draw of their summed PSD is their sum in distribution."""
+    w = jax.random.normal(key, (n,), dtype=dtype or float)  # one-sided PSD 2 / fs
+    freq = jnp.fft.rfftfreq(n, d=1.0).astype(w.dtype) * fs
+    terms = jax.tree.map(lambda x: jnp.asarray(x, w.dtype), terms)
     power = background_psd(freq, terms) * (fs / 2.0)
     on = power > 0  # 0 at DC: the double where keeps the gradient of sqrt finite there
     gain = jnp.where(on, jnp.sqrt(jnp.where(on, power, 1.0)), 0.0)

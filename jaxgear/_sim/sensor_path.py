@@ -51,6 +51,11 @@ def read_channels(rig: Rig, channels: tuple[str, ...], ys, dt):
     return jnp.stack(cols, axis=1)
 
 
+#: The tag a run's key is folded with for its background draws (`trajectory`): far from
+#: the small integers that other streams use (the bearing force 1, a fit's record k).
+BACKGROUND_STREAM = 0x62676E64
+
+
 def add_background(rig: Rig, channels: tuple[str, ...], out, fs, key):
     """``out`` (samples, channels) at ``fs`` [Hz] with each sensor channel's block
     background added: block ``B``'s noise is drawn from ``fold_in(key, i)``, ``i`` its
@@ -62,7 +67,8 @@ def add_background(rig: Rig, channels: tuple[str, ...], out, fs, key):
         col = out[:, i]
         if dof == "res_y" and block in rig.blocks and rig.blocks[block].background:
             k = jax.random.fold_in(key, list(rig.blocks).index(block))
-            col = col + background_noise(k, out.shape[0], fs, rig.blocks[block].background)
+            noise = background_noise(k, out.shape[0], fs, rig.blocks[block].background, out.dtype)
+            col = col + noise
             changed = True
         cols.append(col)
     return jnp.stack(cols, axis=1) if changed else out

@@ -25,7 +25,7 @@ from .._model.statics import equilibrium as equilibrium  # the Newton statics, i
 from .._physics.excitation import draw_excitation
 from .._physics.slip import SlipPattern, draw_slip
 from .._physics.speed import shaft_angle, tacho_times
-from .sensor_path import add_background, read_channels, saved_dofs
+from .sensor_path import BACKGROUND_STREAM, add_background, read_channels, saved_dofs
 from .solver import RK4
 
 #: Default integration step [s], from the UNSW convergence study (docs/convergence_unsw.json:
@@ -204,9 +204,11 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
     acc = ys[plan.n_settle - plan.n_pad - 1 : plan.n_steps - 1]
     out = jax.vmap(lambda x: decimate(x, plan.n_sub), in_axes=1, out_axes=1)(acc)
     # the blocks' background at the output rate: its own draws (slips: the key; the
-    # bearing force: fold_in 1)
+    # bearing force: fold_in 1; a fit's record k: fold_in k, so a small tag would repeat
+    # another record's stream)
     out = add_background(
-        rig, plan.channels, out, 1.0 / (dt * plan.n_sub), jax.random.fold_in(slip_key, 2)
+        rig, plan.channels, out, 1.0 / (dt * plan.n_sub),
+        jax.random.fold_in(slip_key, BACKGROUND_STREAM),
     )
     ok = eq_ok & (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(out))
     return out, ok
