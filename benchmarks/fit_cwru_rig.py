@@ -326,7 +326,9 @@ def main() -> None:
     # the shipped file: record 97's fitted rig (healthy, excitation on)
     header = (
         "# CWRU rig fitted by benchmarks/fit_cwru_rig.py to ../shared/data/cwru records "
-        f"{', '.join(names)} ({'+'.join(channels)})\n# {message}\n# report: "
+        f"{', '.join(names)} ({'+'.join(channels)})"
+        + (f", from {a.start}" if a.start else "")
+        + f"\n# {message}\n# report: "
         "docs/fit_cwru_rig.json; "
         "load with jaxgear.rig('cwru', fitted=True)\n"
     )

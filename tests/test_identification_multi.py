@@ -177,3 +177,26 @@ def test_fitted_cwru_rig_loads_its_drive_end_bearing():
     fy = np.asarray(fy)
     share = [float(rig.blocks[b].shaft_mass) * float(rig.operating.gravity) for b in ("de", "fe")]
     np.testing.assert_allclose(-fy, share, rtol=0.01)
+
+
+def test_the_shipped_rig_matches_the_healthy_record_on_a_fresh_seed(data_dir):
+    """Issue 14's real-rig target, on the measured record: the shipped rig at record
+    97's speed, 0.5 s on a seed the fit never saw, is within 2.5 dB rms of its DE log-PSD
+    (0.5-20 kHz, 47 Hz bins; measured 2.36 dB on this seed, 2.28 over the benchmark's
+    four) and within 3.5 dB on FE (3.05). Its background terms carry that: without them
+    DE is 8.8 dB off (their power is not the bearing's, so the modes cannot make it)."""
+    rec = jg.load_recording(data_dir / "cwru" / "normal_0_97.mat", channel="DE")
+    fe = jg.load_recording(data_dir / "cwru" / "normal_0_97.mat", channel="FE").accel
+    rig = jg.set_path(jg.rig("cwru", fitted=True), "operating.shaft_hz", float(rec.shaft_hz))
+    kw = dict(duration=0.5, fs=rec.fs, dt=6e-6, seed=1001, channels=("fe.res_y",))
+
+    def misfit(x, meas):
+        return idf.log_psd_distance(x, meas, rec.fs, (500.0, 20000.0), 1024) ** 0.5
+
+    with jax.enable_x64(True):
+        s = jg.simulate(rig, **kw)
+        bare = jg.with_background(jg.with_background(rig, "de", {}), "fe", {})
+        s_bare = jg.simulate(bare, **kw)
+    assert misfit(s.accel, rec.accel) < 2.5
+    assert misfit(s.channels["fe.res_y"], fe) < 3.5
+    assert misfit(s_bare.accel, rec.accel) > misfit(s.accel, rec.accel) + 3.0

@@ -128,7 +128,7 @@ def test_mode_names_sort_as_their_frequencies_and_counts_may_name_some_blocks():
     for bad in ({"xx": 1}, {"de": -1}, {"de": True}, 1.5):
         with pytest.raises(jg.ParameterError, match="a block left out gets none"):
             _counts(bad, ["de", "fe"])
-    # a refit's 12 modes (m01..m12) loaded onto the shipped rig (m1..m3) replace them;
+    # a refit's 12 modes (m01..m12) loaded onto the shipped rig (m1..m6) replace them;
     # a config that names some of the rig's modes edits those and keeps the others
     modes = {name: SensorMode(1000.0 + 500 * k, 0.03, 0.5) for k, name in enumerate(names)}
     text = jg.to_toml(jg.with_modes(jg.rig("cwru"), "de", modes))
@@ -136,8 +136,13 @@ def test_mode_names_sort_as_their_frequencies_and_counts_may_name_some_blocks():
     assert sorted(back.blocks["de"].modes) == names
     edit = jg.load_config('rig = "cwru"\n[blocks.de.modes.m2]\ngain = 0.9\n',
                           jg.rig("cwru", fitted=True))  # fmt: skip
-    assert sorted(edit.blocks["de"].modes) == ["m1", "m2", "m3"]
+    assert sorted(edit.blocks["de"].modes) == [f"m{k}" for k in range(1, 7)]
     assert float(edit.blocks["de"].modes["m2"].gain) == pytest.approx(0.9)
+    # background terms follow the same rule
+    edit = jg.load_config('rig = "cwru"\n[blocks.de.background.b1]\npsd = 1e-3\n',
+                          jg.rig("cwru", fitted=True))  # fmt: skip
+    assert sorted(edit.blocks["de"].background) == ["b1", "b2", "b3"]
+    assert float(edit.blocks["de"].background["b1"].psd) == pytest.approx(1e-3)
 
 
 def test_report_flags_a_cancelling_pair_of_modes():
