@@ -1,7 +1,9 @@
 """Would a background that does not pass through the bearing let the shipped CWRU rig
 match the healthy record 97? A closed-form feasibility study (issue 14), no model change.
 
-The shipped rig (`jaxgear.rig("cwru", fitted=True)`) renders all of a sensor's power as
+The structural stage of the shipped rig (`benchmarks/data/cwru_structural.toml`, the
+shipped rig until stop 31, which had no background: the study that led to it) renders
+all of a sensor's power as
 the bearing's random force passed through the rig's structure. Much of a real rig's
 healthy vibration comes from elsewhere (motor, coupling, dynamometer, electrical
 pick-up) and reaches the accelerometer by other paths. This script asks, in the PSD
@@ -118,11 +120,13 @@ def study_args(doc: str, max_terms: int) -> argparse.Namespace:
 
 
 def record_97(data):
-    """Record 97's DE channel and the shipped fitted rig at its speed."""
+    """Record 97's DE channel and the structural stage of the shipped rig at its speed."""
     import jaxgear as jg
 
     rec = jg.load_recording(pathlib.Path(data) / "cwru" / "normal_0_97.mat", channel="DE")
-    return rec, jg.set_path(jg.rig("cwru", fitted=True), "operating.shaft_hz", float(rec.shaft_hz))
+    structural = pathlib.Path(__file__).parent / "data" / "cwru_structural.toml"
+    rig = jg.load_config(structural.read_text())
+    return rec, jg.set_path(rig, "operating.shaft_hz", float(rec.shaft_hz))
 
 
 def main() -> None:
@@ -169,7 +173,8 @@ def main() -> None:
         "band_hz": list(BAND),
         "nperseg": NPERSEG,
         "resolution_hz": rec.fs / NPERSEG,
-        "rig": "cwru (fitted=True), at the record's speed",
+        "rig": "benchmarks/data/cwru_structural.toml (cwru fitted=True until stop 31), at "
+        "the record's speed",
         "seeds": a.seeds,
         "duration_s": a.duration,
         "dt": a.dt,

@@ -6,7 +6,8 @@ post-filter modes alone (`fit_cwru_rig.py --post-modes 16,16`) reach 2.51 dB wit
 32 modes at a bound: where the pedestal that drives the modes is 24 dB below the
 sensor (0.5-1 kHz), only the strongest, narrowest modes the bounds allow fill the
 record. A background term needs no drive. This study fits both at once, in the PSD
-domain (no model change), from one simulation of the shipped rig without its DE modes::
+domain (no model change), from one simulation of the shipped rig's structural stage
+(`benchmarks/data/cwru_structural.toml`) without its DE modes::
 
     S(f) = L (S_rr + 2 Re(H C) + |H|^2 S_pp) + sum_j P_j b_j^2 / (a_j^2 + b_j^2)
 
@@ -187,7 +188,8 @@ def main() -> None:
         "record": "normal_0_97 DE",
         "band_hz": list(BAND),
         "nperseg": NPERSEG,
-        "rig": "cwru (fitted=True) without its DE modes, at the record's speed",
+        "rig": "benchmarks/data/cwru_structural.toml (cwru fitted=True until stop 31) without "
+        "its DE modes, at the record's speed",
         "seeds": a.seeds, "duration_s": a.duration, "dt": a.dt,
         "bounds": {"mode_zeta": MODE_ZETA, "mode_q": MODE_Q, "background_freq_hz": BG_F,
                    "background_zeta": BG_ZETA},

@@ -22,8 +22,9 @@ measured verdict and kurtogram band are the whole record's (the most reliable re
 
 ``--background healthy`` is a diagnostic, not a model: the rig's random bearing force
 and its drive-end background terms are turned off and the healthy record 97 (decimated
-to the record's rate) is added at the sensor, to see where the simulated impacts would stand out over a background that does
-not come through the bearing (README, "Predictions at the known size").
+to the record's rate) is added at the sensor, to see where the simulated impacts would
+stand out over a background that does not come through the bearing (README, "Predictions
+at the known size").
 
 ``--width-mm`` gives every record that slot width instead (what a size fitted from the
 envelope would have to resolve: module notes of the README's "Predictions at the known
