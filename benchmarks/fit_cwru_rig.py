@@ -10,10 +10,11 @@ and 130 (outer race @6) of the
 known 0.007 in EDM faults (band 0.5-5.4 kHz, Welch 256 = 47 Hz bins), whose rigs
 carry that fault; the slot width (one, shared by both fault records) is fitted too,
 from the EDM size 0.007 in = 0.178 mm. Measured: an earlier fit (DE only) ran it to its
-upper bound (half the ball diameter), the shipped one (docs/fit_cwru_rig.json) to
-0.019 mm, a tenth of the slot: the log-PSD of the fault records hardly informs it (the envelope
-lines do, up to where the ball unloads: README, "Predictions at the known size"). With
-``--fixed-width`` the width stays at the EDM size (docs/fit_cwru_rig_fixed_width.json).
+upper bound (half the ball diameter), stop 23's (the shipped rig's structural stage,
+docs/fit_cwru_structural.json) to 0.019 mm, a tenth of the slot: the log-PSD of the
+fault records hardly informs it (the envelope lines do, up to where the ball unloads:
+README, "Predictions at the known size"). With ``--fixed-width`` the width stays at the
+EDM size (docs/fit_cwru_rig_fixed_width.json).
 Each record has its own excitation level
 (``operating.force_psd@k``, calibrated first) and its own speed (in the file).
 ``--records 97`` fits the healthy record alone. Sensor modes (``--modes``, per

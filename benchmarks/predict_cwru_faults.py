@@ -15,7 +15,7 @@ record are both read by `jaxgear.diagnose` (the DE channel, the SKF 6205).
 **The comparison is at equal length.** A fault line's level in the squared envelope
 spectrum, in dB above the local median, grows with the record's length (the line's
 bin holds its energy while the floor's bins share theirs with more bins): record 105's
-inner-race score is 38.9 dB on the whole 10 s record and 25.1 dB (median) on its 1 s
+inner-race score is 38.9 dB on the whole 10 s record and 25.2 dB (median) on its 1 s
 pieces. So the measured family score is the median over the record's disjoint pieces
 of ``--duration`` seconds, and the simulated one the median over the seeds. The
 measured verdict and kurtogram band are the whole record's (the most reliable reading).
