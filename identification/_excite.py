@@ -108,12 +108,8 @@ def calibrate_excitation(
         def excess(g):  # mean dB of L S + B less the measured; rises with g
             return float(np.mean(10.0 * np.log10(10.0 ** (g / 10.0) * s + bg + 1e-300))) - want
 
-        lo, hi = -200.0, gap + 10.0  # at hi, L S alone already stands 10 dB over
-        if excess(lo) >= 0:
-            gap = lo
-        else:
-            while excess(hi) < 0:
-                hi += 10.0
-            gap = float(scipy.optimize.brentq(excess, lo, hi, xtol=1e-6))
+        # a bracket: at gap + 10 dB the mean of 10 log10(L S) alone stands 10 dB over
+        lo, hi = -200.0, gap + 10.0
+        gap = lo if excess(lo) >= 0 else float(scipy.optimize.brentq(excess, lo, hi, xtol=1e-6))
     psd = float(np.asarray(rig.operating.force_psd)) * 10.0 ** (gap / 10.0)
     return set_path(rig, "operating.force_psd", psd)

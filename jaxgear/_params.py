@@ -346,8 +346,8 @@ def with_background(rig: Rig, block: str, terms: dict[str, BackgroundTerm]) -> R
 #: The named sets of a block that a config can add to (structure: a name decides the
 #: parameter paths): field -> (placeholder entry, setter).
 _NAMED_SETS = {
-    "modes": (lambda: SensorMode(freq_hz=1.0), lambda r, b, d: with_modes(r, b, d)),
-    "background": (lambda: BackgroundTerm(freq_hz=1.0), lambda r, b, d: with_background(r, b, d)),
+    "modes": (lambda: SensorMode(freq_hz=1.0), with_modes),
+    "background": (lambda: BackgroundTerm(freq_hz=1.0), with_background),
 }
 
 
