@@ -22,6 +22,7 @@ from jaxgear import (
     ParameterError,
     Rig,
     background_psd,
+    decimation_response,
     make_plan,
     set_path,
     trajectory,
@@ -103,7 +104,9 @@ def calibrate_excitation(
     gap = want - float(np.mean(np.asarray(db)[mask]))  # no background: the level's gap
     if terms:
         s = 10.0 ** (np.asarray(db)[mask] / 10.0)
-        bg = np.asarray(background_psd(np.asarray(f)[mask], terms))
+        fm = np.asarray(f)[mask]  # the background is seen through the anti-alias filter
+        bg = np.asarray(background_psd(fm, terms))
+        bg = bg * decimation_response(fm, target.fs, plan.n_sub) ** 2
 
         def excess(g):  # mean dB of L S + B less the measured; rises with g
             return float(np.mean(10.0 * np.log10(10.0 ** (g / 10.0) * s + bg + 1e-300))) - want

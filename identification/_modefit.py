@@ -75,6 +75,7 @@ from jaxgear import (
     Rig,
     SensorMode,
     background_shape,
+    decimation_response,
     make_plan,
     mode_frf,
     set_path,
@@ -272,8 +273,10 @@ def _counts(n, blocks, what: str = "modes") -> dict:
     )
 
 
-def _spectra(r, p, target):
-    """Per resolution: (freqs in band, S_rr, S_pp, C) at the target's Welch settings."""
+def _spectra(r, p, target, n_sub):
+    """Per resolution: (freqs in band, S_rr, S_pp, C, |H|^2) at the target's Welch
+    settings, ``H`` the simulation's anti-alias filter at ``n_sub`` steps per sample
+    (`jaxgear.decimation_response`), which a background is seen through."""
     out = []
     for nps, mask in zip(target.nperseg, target.masks):
         kw = dict(fs=target.fs, nperseg=nps, noverlap=nps // 2, window="hann")  # welch_psd's
@@ -282,7 +285,8 @@ def _spectra(r, p, target):
         _, c = scipy.signal.csd(r, p, **kw)
         if f.size != mask.size:
             raise ParameterError("the target's resolution needs a longer simulation (duration)")
-        out.append(tuple(jnp.asarray(a[mask]) for a in (f, srr, spp, c)))
+        h2 = decimation_response(f, target.fs, n_sub) ** 2
+        out.append(tuple(jnp.asarray(a[mask]) for a in (f, srr, spp, c, h2)))
     return out
 
 
@@ -415,7 +419,9 @@ def fit_modes(
         if not bool(ok):
             raise ParameterError("a rig without its modes does not simulate: no modes fitted")
         acc = np.asarray(acc)
-        spectra.append([_spectra(acc[:, 2 * i], acc[:, 2 * i + 1], t) for i, t in enumerate(rec)])
+        spectra.append(
+            [_spectra(acc[:, 2 * i], acc[:, 2 * i + 1], t, plan.n_sub) for i, t in enumerate(rec)]
+        )
     f_lo = max(
         min(t.band[0] for rec in records for t in rec),
         min(t.fs / max(t.nperseg) for rec in records for t in rec),  # a band from 0 Hz
@@ -455,13 +461,13 @@ def fit_modes(
                 freq, zeta, gain = modes[b]
                 bf, bz, bp = bg[b]
                 parts = []
-                for f, srr, spp, c in sp:
+                for f, srr, spp, c, h2 in sp:
                     h = jnp.zeros_like(c)
                     for i in range(freq.shape[0]):
                         h = h + mode_frf(f, freq[i], zeta[i], gain[i])
                     p = lvl * sensor_psd(srr, spp, c, h) + t.noise_psd
                     for i in range(bf.shape[0]):
-                        p = p + bp[i] * background_shape(f, bf[i], bz[i])
+                        p = p + bp[i] * h2 * background_shape(f, bf[i], bz[i])
                     parts.append(10.0 * jnp.log10(jnp.maximum(p, 1e-300)))
                 chans.append(parts)
             out.append(chans)
@@ -549,7 +555,7 @@ def fit_modes(
             key=lambda ki: now[labels[ki[0]][ki[1]]],
         )
         b = rec_blocks[k][i]
-        f, _, spp, _ = spectra[k][i][0]
+        f, _, spp, _, _ = spectra[k][i][0]
         model = np.asarray(model_db(theta, sizes)[k][i][0])
         gap = -_centred(model - records[k][i].psd_db[0], records[k][i])
         j = int(np.argmax(np.convolve(gap, np.ones(SMOOTH_BINS) / SMOOTH_BINS, "same")))

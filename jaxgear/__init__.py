@@ -81,6 +81,7 @@ from ._sim.simulate import DEFAULT_SETTLE as DEFAULT_SETTLE
 from ._sim.simulate import Plan as Plan
 from ._sim.simulate import Signal as Signal
 from ._sim.simulate import decimate as decimate
+from ._sim.simulate import decimation_response as decimation_response
 from ._sim.simulate import draw_slips as draw_slips
 from ._sim.simulate import equilibrium as equilibrium
 from ._sim.simulate import load_zone_angle as load_zone_angle

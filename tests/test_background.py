@@ -61,6 +61,25 @@ def test_background_noise_has_the_closed_form_psd():
     assert x32.dtype == jnp.float32 and bool(jnp.all(jnp.isfinite(x32)))
 
 
+def test_decimation_response_is_the_filter_that_decimate_applies():
+    """White noise at the integration rate through the public `jaxgear.decimate`: its
+    Welch PSD at the output rate over the input's is ``decimation_response ** 2``, in
+    the pass band, over the -6 dB point at 0.45 fs and into the stop band, where a
+    background drawn at the output rate is now attenuated as the impacts are."""
+    n_sub, fs = 5, 12000.0
+    with jax.enable_x64(True):
+        w = jax.random.normal(jax.random.key(0), (2**20,), jnp.float64)
+        y = np.asarray(jg.decimate(w, n_sub))
+    f, p = scipy.signal.welch(y, fs, nperseg=512)
+    want = jg.decimation_response(f, fs, n_sub) ** 2 * (2.0 / (fs * n_sub))  # white: 2 / fs_in
+    for lo, hi in ((300.0, 4500.0), (5300.0, 5500.0), (5600.0, 5800.0)):
+        sel = (f >= lo) & (f <= hi)
+        assert p[sel].sum() == pytest.approx(want[sel].sum(), rel=0.05), (lo, hi)
+    assert jg.decimation_response(0.45 * fs, fs, n_sub) == pytest.approx(0.5, abs=1e-3)
+    assert jg.decimation_response(0.49 * fs, fs, n_sub) < 0.01
+    assert np.all(jg.decimation_response(f, fs, 1) == 1.0)  # no filter without decimation
+
+
 @pytest.fixture(scope="module")
 def cwru_runs():
     """Short CWRU runs on seed 3: the rig as built, with a silent term, with a live
@@ -77,13 +96,17 @@ def cwru_runs():
         runs = {n: jg.simulate(r, **kw) for n, r in
                 (("base", base), ("silent", silent), ("live", live), ("both", both))}  # fmt: skip
         # the draw the simulator must add: seed 3's key folded with the background's tag
-        # (slips use the key, the bearing force fold 1), then the block's place in the rig
+        # (slips use the key, the bearing force fold 1), then the block's place in the
+        # rig, seen through the anti-alias filter of the run's steps per sample
         n = runs["base"].accel.shape[0]
+        n_sub = round(1.0 / (FS * runs["base"].meta["dt"]))
+        assert n_sub > 1  # the filter is in the path
+        response = jg.decimation_response(np.fft.rfftfreq(n, 1.0 / FS), FS, n_sub)
         want = {}
         for b in ("de", "fe"):
             key = jax.random.fold_in(jax.random.fold_in(jax.random.key(3), BACKGROUND_STREAM),
                                      list(base.blocks).index(b))  # fmt: skip
-            want[b] = np.asarray(jg.background_noise(key, n, FS, {"b1": term}))
+            want[b] = np.asarray(jg.background_noise(key, n, FS, {"b1": term}, None, response))
     return runs, want
 
 

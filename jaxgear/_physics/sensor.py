@@ -145,17 +145,23 @@ def background_psd(freq, terms: dict[str, BackgroundTerm]):
     )
 
 
-def background_noise(key, n: int, fs, terms: dict[str, BackgroundTerm], dtype=None):
+def background_noise(
+    key, n: int, fs, terms: dict[str, BackgroundTerm], dtype=None, response=None
+):
     """``n`` samples at ``fs`` [Hz] of the terms' summed background [m/s^2] (``dtype``:
     default JAX's float): unit white Gaussian noise shaped in the frequency domain, so
     its expected periodogram is `background_psd` on the FFT grid's interior bins (a
-    stationary source: a circular filter, no start transient). The terms are
-    independent, so one draw of their summed PSD is their sum in distribution."""
+    stationary source: a circular filter, no start transient), times ``response ** 2``
+    if given (an amplitude response on that grid, ``n // 2 + 1`` values: the
+    simulator passes its anti-alias filter's, `jaxgear.decimation_response`). The terms
+    are independent, so one draw of their summed PSD is their sum in distribution."""
     w = jax.random.normal(key, (n,), dtype=dtype or float)  # one-sided PSD 2 / fs
     freq = jnp.fft.rfftfreq(n, d=1.0).astype(w.dtype) * fs
     terms = jax.tree.map(lambda x: jnp.asarray(x, w.dtype), terms)
     power = background_psd(freq, terms) * (fs / 2.0)
     on = power > 0  # 0 at DC: the double where keeps the gradient of sqrt finite there
     gain = jnp.where(on, jnp.sqrt(jnp.where(on, power, 1.0)), 0.0)
+    if response is not None:
+        gain = gain * jnp.asarray(response, w.dtype)
     spec = jnp.fft.rfft(w)
     return jnp.fft.irfft(spec * gain.astype(spec.dtype), n=n)

@@ -56,18 +56,21 @@ def read_channels(rig: Rig, channels: tuple[str, ...], ys, dt):
 BACKGROUND_STREAM = 0x62676E64
 
 
-def add_background(rig: Rig, channels: tuple[str, ...], out, fs, key):
+def add_background(rig: Rig, channels: tuple[str, ...], out, fs, key, response=None):
     """``out`` (samples, channels) at ``fs`` [Hz] with each sensor channel's block
     background added: block ``B``'s noise is drawn from ``fold_in(key, i)``, ``i`` its
     place in the rig's blocks, so each block has its own draw and a rig without
-    background is returned unchanged."""
+    background is returned unchanged. ``response``: the anti-alias filter's amplitude
+    on the draw's FFT grid (`decimation_response`), which the noise is seen through."""
     cols, changed = [], False
     for i, c in enumerate(channels):
         block, _, dof = c.partition(".")
         col = out[:, i]
         if dof == "res_y" and block in rig.blocks and rig.blocks[block].background:
             k = jax.random.fold_in(key, list(rig.blocks).index(block))
-            noise = background_noise(k, out.shape[0], fs, rig.blocks[block].background, out.dtype)
+            noise = background_noise(
+                k, out.shape[0], fs, rig.blocks[block].background, out.dtype, response
+            )
             col = col + noise
             changed = True
         cols.append(col)

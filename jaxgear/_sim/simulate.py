@@ -137,6 +137,27 @@ def _lowpass_taps(n_sub: int) -> np.ndarray:
     return h / h.sum()
 
 
+def decimation_response(freq, fs: float, n_sub: int) -> np.ndarray:
+    """The anti-alias filter's amplitude response |H(f)| at ``freq`` [Hz] for output
+    rate ``fs`` [Hz] and ``n_sub`` integration steps per output sample (1: none, all
+    ones). The filter is linear-phase and applied to the integration-rate signal, so
+    at an output frequency its response is that of the taps at ``f / (fs n_sub)``
+    cycles per step. A background at the sensor (`BackgroundTerm`) is seen through
+    it as well: a data acquisition filters the accelerometer's whole signal."""
+    f = np.asarray(freq, dtype=float)
+    if n_sub == 1:
+        return np.ones_like(f)
+    h = _lowpass_taps(n_sub)
+    half = (h.size - 1) // 2  # symmetric taps: H = h0 + 2 sum h_m cos(2 pi m f / (fs n_sub))
+    m = np.arange(1, half + 1)
+    x = f.reshape(-1) / (fs * n_sub)
+    out = np.empty_like(x)
+    for i in range(0, x.size, 4096):  # chunks: a long record's grid times the taps
+        phase = 2 * np.pi * np.outer(x[i : i + 4096], m)
+        out[i : i + 4096] = h[half] + 2.0 * np.cos(phase) @ h[half + 1 :]
+    return np.abs(out).reshape(f.shape)
+
+
 def decimate(x: Float[Array, " n"], n_sub: int) -> Float[Array, " m"]:
     """Low-pass and keep every n_sub-th sample; x carries the FIR half-length of
     extra samples at both ends, so no output sample sees the record's edge."""
@@ -205,11 +226,15 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
     out = jax.vmap(lambda x: decimate(x, plan.n_sub), in_axes=1, out_axes=1)(acc)
     # the blocks' background at the output rate: its own draws (slips: the key; the
     # bearing force: fold_in 1; a fit's record k: fold_in k, so a small tag would repeat
-    # another record's stream)
-    out = add_background(
-        rig, plan.channels, out, 1.0 / (dt * plan.n_sub),
-        jax.random.fold_in(slip_key, BACKGROUND_STREAM),
-    )
+    # another record's stream); drawn through the anti-alias filter's response, as
+    # the impacts were filtered above
+    if any(blk.background for blk in rig.blocks.values()):
+        grid = np.fft.rfftfreq(out.shape[0], d=1.0)  # cycles per output sample
+        out = add_background(
+            rig, plan.channels, out, 1.0 / (dt * plan.n_sub),
+            jax.random.fold_in(slip_key, BACKGROUND_STREAM),
+            response=decimation_response(grid, 1.0, plan.n_sub),
+        )
     ok = eq_ok & (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(out))
     return out, ok
 
