@@ -5,24 +5,29 @@ on the CWRU records of known size (issue 14's fault-size target).
         [--records 105,130,197,209,234,148] [--widths-mm 0.05,...] [--seeds 5,6,7]
         [--duration 1.0] [--dt 6e-6] [--tol-db 6] [--json docs/fault_size_cwru.json]
 
-For each record, its known fault (kind, EDM size and clock position from the file's
-CWRU metadata; an outer-race slot at its clock position) is simulated on the rig at the
-record's speed for every slot width of ``--widths-mm`` and every slip seed (one
-vmapped program per seed), and each simulation is read by `jaxgear.diagnose` as the
-measured record is. The family score (the fault family's envelope-line level in dB
-above the local median; at equal length, as in `predict_cwru_faults.py`: the
-measured one is the median over the record's disjoint pieces of ``--duration``
-seconds) against the width is the rig's **score curve**, the median over the seeds.
+For each record, its known fault (kind, EDM size and clock position from the file's CWRU
+metadata, the slot placed as `predict_cwru_faults.py` places it: at 6 o'clock the load
+zone's centre) is simulated on the rig at the record's speed for every slot width of
+``--widths-mm`` and every slip seed (one vmapped program per seed), and each simulation
+is read by `jaxgear.diagnose` as the measured record is. The family score (the fault
+family's envelope-line level in dB above the local median; at equal length, as in
+`predict_cwru_faults.py`: the measured one is the median over the record's disjoint
+pieces of ``--duration`` seconds) against the width is the rig's **score curve**, the
+median over the seeds.
 
 The inversion reads the measured score off that curve:
 
 * ``crossings_mm``: the widths where the curve (linear in log width between the grid
-  points) equals the measured score. One crossing is an estimate; none (the record
-  stands above or below the whole curve) or several (the curve is not monotone) is not.
+  points) equals the measured score. One crossing is an estimate, unique within the
+  grid only (``curve_monotone`` says whether the curve rises over the whole grid; where
+  it falls again, a wider grid may cross again); none (the record stands above or
+  below the whole curve) or several is not.
 * ``consistent_mm``: the widths whose simulated score lies within ``--tol-db`` of the
   measured one ([A]: 6 dB, issue 14's tolerance for a predicted family score), as
   intervals: what the score says of the size if the rig's score is right to that
-  tolerance. ``truth_in_consistent`` says whether the EDM size is among them.
+  tolerance (``consistent_reaches_grid_ends``: whether the first and last interval end
+  at the grid's ends, where they may go on). ``truth_in_consistent`` says whether the
+  EDM size is among them.
 * ``bootstrap``: the single crossing over 1000 resamples of the seeds (the curve) and of
   the measured pieces: the fraction of resamples with exactly one crossing, and its
   16th / 50th / 84th percentiles. It is the statistical spread only, not the model's
@@ -38,6 +43,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import pathlib
 import sys
 import time
@@ -45,16 +51,11 @@ import time
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-INCH = 25.4e-3
-#: record -> file in ``<data>/cwru``
-FILES = {
-    "105": "12k_Drive_End_IR007_0_105.mat",
-    "130": "12k_Drive_End_OR007@6_0_130.mat",
-    "197": "12k_Drive_End_OR014@6_0_197.mat",
-    "209": "12k_Drive_End_IR021_0_209.mat",
-    "234": "12k_Drive_End_OR021@6_0_234.mat",
-    "148": "48k_Drive_End_OR007@3_0_148.mat",
-}
+sys.path.insert(0, str(REPO / "benchmarks"))  # the predictions' record helpers
+from predict_cwru_faults import faulted, known_fault, record_file  # noqa: E402
+
+#: the records read by default (module notes)
+RECORDS = ("105", "130", "197", "209", "234", "148")
 WIDTHS_MM = (0.05, 0.08, 0.1, 0.12, 0.14, 0.16, 0.178, 0.2, 0.25, 0.3, 0.356, 0.45, 0.533, 0.711)
 FINE = 2000  # points of the log-width grid the curve is read on
 
@@ -95,7 +96,14 @@ def consistent(widths, curve, level, tol) -> list[list[float]]:
 def invert(widths, sim_scores, meas_scores, tol, truth, rng=None, n_boot=1000) -> dict:
     """The inversion of one record (module notes). ``sim_scores``: (seeds, widths);
     ``meas_scores``: one per measured piece; ``truth``: the known width [m]."""
-    sim, meas = np.asarray(sim_scores, float), np.asarray(meas_scores, float)
+    widths = np.asarray(widths, float)
+    sim, meas = np.atleast_2d(np.asarray(sim_scores, float)), np.asarray(meas_scores, float)
+    if widths.ndim != 1 or widths.size < 2 or not np.all(np.diff(widths) > 0) or widths[0] <= 0:
+        raise ValueError(f"widths must be two or more ascending values > 0, got {widths}")
+    if sim.shape[1] != widths.size or meas.size == 0:
+        raise ValueError(f"scores: (seeds, {widths.size}) simulated and some measured")
+    if not (np.all(np.isfinite(sim)) and np.all(np.isfinite(meas))):
+        raise ValueError("a score is not finite: no inversion")
     curve, level = np.median(sim, axis=0), float(np.median(meas))
     cross = crossings(widths, curve, level)
     sets = consistent(widths, curve, level, tol)
@@ -124,8 +132,14 @@ def invert(widths, sim_scores, meas_scores, tol, truth, rng=None, n_boot=1000) -
         "estimate_mm": None if estimate is None else round(1e3 * estimate, 4),
         "estimate_error_pct": None if estimate is None else round(100 * (estimate / truth - 1), 1),
         "why_no_estimate": why,
+        "curve_monotone": bool(np.all(np.diff(curve) >= 0)),
         "consistent_mm": [[round(1e3 * a, 4), round(1e3 * b, 4)] for a, b in sets],
-        "truth_in_consistent": any(a <= truth <= b for a, b in sets),
+        # an interval that ends at the grid's first or last width may go on beyond it
+        "consistent_reaches_grid_ends": [
+            bool(sets) and sets[0][0] <= widths[0] * (1 + 1e-9),
+            bool(sets) and sets[-1][1] >= widths[-1] * (1 - 1e-9),
+        ],
+        "truth_in_consistent": any(a * (1 - 1e-9) <= truth <= b * (1 + 1e-9) for a, b in sets),
         "bootstrap": {
             "resamples": n_boot,
             "single_crossing_fraction": round(len(single) / n_boot, 3),
@@ -134,31 +148,16 @@ def invert(widths, sim_scores, meas_scores, tol, truth, rng=None, n_boot=1000) -
     }
 
 
-def record_case(rig, data: pathlib.Path, n: str):
-    """Record ``n``'s signal, its known fault and the rig faulted so, at its speed."""
-    import jaxgear as jg
-
-    rec = jg.load_recording(data / "cwru" / FILES[n], channel="DE")
-    info = rec.meta["cwru"]
-    kind, size, clock = info["fault"], info["size_in"] * INCH, info["position"]
-    if kind not in ("inner", "outer"):
-        raise SystemExit(f"record {n}: a {kind} fault has no slot width to read here")
-    if rec.shaft_hz is None:
-        raise SystemExit(f"record {n} states no shaft speed")
-    shaft = rec.shaft_hz
-    r = jg.set_path(rig, "operating.shaft_hz", float(shaft))
-    angle = jg.clock_angle(clock) if kind == "outer" else None
-    return rec, kind, size, float(shaft), r, angle
-
-
 def run(rig, data: pathlib.Path, records, widths_mm, seeds, duration, dt, tol) -> dict:
     import jaxgear as jg
 
-    geometry = jg.bearing("skf6205")
+    geometry = rig.blocks["de"].geometry  # the fault block's bearing: its defect lines
     out = {}
     for n in records:
         t0 = time.perf_counter()
-        rec, kind, size, shaft, r, angle = record_case(rig, data, n)
+        path = record_file(data, n)
+        rec = jg.load_recording(path, channel="DE")
+        kind, size, clock, shaft = known_fault(rec, n)
         m = int(round(duration * rec.fs))
         if rec.accel.size < 2 * m:
             raise SystemExit(f"record {n} gives fewer than two pieces of {duration:g} s")
@@ -166,16 +165,16 @@ def run(rig, data: pathlib.Path, records, widths_mm, seeds, duration, dt, tol) -
             jg.diagnose(rec.accel[i * m : (i + 1) * m], rec.fs, geometry, shaft).scores[kind]
             for i in range(rec.accel.size // m)
         ]
-        rigs = [jg.with_fault(r, "de", jg.fault(kind, w * 1e-3, angle=angle)) for w in widths_mm]
+        rigs = [faulted(rig, kind, w * 1e-3, shaft, clock) for w in widths_mm]
         sim = []
         for s in seeds:
             sig = jg.simulate_batch(rigs, seeds=int(s), duration=duration, fs=rec.fs, dt=dt)
             sim.append([jg.diagnose(x, rec.fs, geometry, shaft).scores[kind] for x in sig.accel])
         res = invert(np.asarray(widths_mm) * 1e-3, sim, meas, tol, size)
         out[n] = {
-            "record": FILES[n],
+            "record": path.name,
             "fault": kind,
-            "clock": rec.meta["cwru"]["position"],
+            "clock": clock,
             "edm_width_mm": round(size * 1e3, 4),
             "fs": rec.fs,
             "shaft_hz": shaft,
@@ -214,7 +213,8 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
     ap.add_argument("--rig", default="cwru-fitted", help="cwru-fitted, cwru, or a rig file")
-    ap.add_argument("--records", default=",".join(FILES))
+    ap.add_argument("--records", default=",".join(RECORDS),
+                    help="CWRU record numbers: drive-end race faults of known size")  # fmt: skip
     ap.add_argument("--widths-mm", default=",".join(map(str, WIDTHS_MM)),
                     help="the slot widths simulated [mm], ascending")  # fmt: skip
     ap.add_argument("--seeds", default="5,6,7", help="slip seeds of the simulations")
@@ -229,18 +229,20 @@ def main(argv=None) -> dict:
     ap.add_argument("--json", default=None, help="write the report here too")
     a = ap.parse_args(argv)
     records = [r.strip() for r in a.records.split(",")]
-    unknown = [r for r in records if r not in FILES]
-    if unknown:
-        ap.error(f"unknown record(s) {', '.join(unknown)}; known: {', '.join(FILES)}")
+    if not all(r.isdigit() for r in records):
+        ap.error(f"--records takes CWRU record numbers, e.g. 105,130; got {a.records!r}")
     try:
         widths = [float(w) for w in a.widths_mm.split(",")]
         seeds = [int(s) for s in a.seeds.split(",")]
     except ValueError as e:
         ap.error(f"--widths-mm and --seeds take comma-separated numbers: {e}")
+    finite = all(math.isfinite(v) for v in [*widths, a.duration, a.dt, a.tol_db])
     if len(widths) < 2 or not all(w > 0 for w in widths) or widths != sorted(set(widths)):
         ap.error("--widths-mm needs two or more distinct widths > 0, ascending")
-    if not a.duration > 0 or not a.tol_db >= 0 or not seeds:
-        ap.error("--duration must be > 0, --tol-db >= 0, and --seeds not empty")
+    if not (finite and a.duration > 0 and a.dt > 0 and a.tol_db >= 0 and seeds):
+        ap.error("--duration and --dt must be finite and > 0, --tol-db >= 0, --seeds given")
+    if len(set(records)) != len(records):
+        ap.error(f"--records names a record twice: {a.records}")
 
     import jaxgear as jg
 

@@ -6,8 +6,10 @@
 
 For each record, the rig (by default the shipped fitted rig, ``jaxgear.rig("cwru",
 fitted=True)``, as a user gets it) is given the record's speed and its known fault: the
-kind and the EDM size of the file name (0.007 in = 0.178 mm, 0.021 in = 0.533 mm), an
-outer-race slot at the centre of the load zone. Nothing else of the fault record is
+kind, EDM size and clock position of the file's CWRU metadata (0.007 in = 0.178 mm,
+0.021 in = 0.533 mm; any drive-end race fault of ``<data>/cwru``, found by its record
+number), an outer-race slot at 6 o'clock at the centre of the load zone and one at
+another hour at that hour. Nothing else of the fault record is
 used: the excitation level is the rig's own (fitted to the healthy record). The
 simulation (``--duration`` seconds, one per slip seed of ``--seeds``) and the measured
 record are both read by `jaxgear.diagnose` (the DE channel, the SKF 6205).
@@ -49,22 +51,45 @@ import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 INCH = 25.4e-3
-#: record -> (file, fault kind, EDM size [in])
-FILES = {
-    "105": ("12k_Drive_End_IR007_0_105.mat", "inner", 0.007),
-    "130": ("12k_Drive_End_OR007@6_0_130.mat", "outer", 0.007),
-    "209": ("12k_Drive_End_IR021_0_209.mat", "inner", 0.021),
-    "234": ("12k_Drive_End_OR021@6_0_234.mat", "outer", 0.021),
-}
+#: the records read by default: the 0 hp drive-end race faults of 0.007 and 0.021 in
+RECORDS = ("105", "130", "209", "234")
 
 
-def faulted(rig, kind: str, width_m: float, shaft_hz: float):
-    """``rig`` at ``shaft_hz`` with a drive-end fault of ``kind`` and slot ``width_m``
-    (an outer-race slot at the centre of the load zone, as CWRU's @6 faults are)."""
+def record_file(data: pathlib.Path, n: str) -> pathlib.Path:
+    """The file of CWRU record ``n`` in ``<data>/cwru`` (its name ends in ``_<n>.mat``)."""
+    found = sorted((pathlib.Path(data) / "cwru").glob(f"*_{n}.mat"))
+    if len(found) != 1:
+        raise SystemExit(
+            f"record {n}: {len(found)} files named *_{n}.mat in {pathlib.Path(data) / 'cwru'}"
+        )
+    return found[0]
+
+
+def known_fault(rec, n: str) -> tuple[str, float, float | None, float]:
+    """(kind, EDM slot width [m], clock position or None, shaft speed [Hz]) of a CWRU
+    record's drive-end race fault, from the file's metadata."""
+    info = rec.meta.get("cwru") or {}
+    kind, size = info.get("fault"), info.get("size_in")
+    if kind not in ("inner", "outer") or not size:
+        raise SystemExit(f"record {n}: no drive-end race fault of known size ({kind!r})")
+    if info.get("end") != "DE":
+        raise SystemExit(f"record {n}: a {info.get('end')} fault; the rig's fault block is de")
+    if rec.shaft_hz is None:
+        raise SystemExit(f"record {n} states no shaft speed")
+    return kind, size * INCH, info.get("position"), float(rec.shaft_hz)
+
+
+def faulted(rig, kind: str, width_m: float, shaft_hz: float, clock: float | None = 6):
+    """``rig`` at ``shaft_hz`` with a drive-end fault of ``kind`` and slot ``width_m``.
+    An outer-race slot at 6 o'clock lies at the centre of the load zone (the static
+    load's direction, `jaxgear.load_zone_angle`: 0.7 deg from 6 o'clock on the CWRU
+    rigs), one at another ``clock`` position at that hour (`jaxgear.clock_angle`)."""
     import jaxgear as jg
 
     r = jg.set_path(rig, "operating.shaft_hz", float(shaft_hz))
-    angle = jg.load_zone_angle(r, "de") if kind == "outer" else None
+    angle = None
+    if kind == "outer":
+        angle = jg.load_zone_angle(r, "de") if clock == 6 else jg.clock_angle(clock)
     return jg.with_fault(r, "de", jg.fault(kind, width_m, angle=angle))
 
 
@@ -82,7 +107,7 @@ def healthy_background(data: pathlib.Path, fs: float) -> np.ndarray:
     return scipy.signal.decimate(rec.accel, q, ftype="fir") if q > 1 else rec.accel
 
 
-def predict(rig, data: pathlib.Path, records=tuple(FILES), duration: float = 1.0,
+def predict(rig, data: pathlib.Path, records=RECORDS, duration: float = 1.0,
             seeds=(5, 6, 7), dt: float = 6e-6, width_m: dict | None = None,
             background: str = "rig") -> dict:  # fmt: skip
     """The predictions of ``rig`` for ``records`` (module notes). ``width_m``: record ->
@@ -94,14 +119,14 @@ def predict(rig, data: pathlib.Path, records=tuple(FILES), duration: float = 1.0
 
     if background not in ("rig", "healthy"):
         raise SystemExit(f"background must be rig or healthy, got {background!r}")
-    geometry = jg.bearing("skf6205")
+    geometry = rig.blocks["de"].geometry  # the fault block's bearing: its defect lines
     out = {}
     for n in records:
-        file, kind, size = FILES[n]
-        rec = jg.load_recording(pathlib.Path(data) / "cwru" / file, channel="DE")
-        shaft = float(rec.shaft_hz)
-        w = (width_m or {}).get(n, size * INCH)
-        r = faulted(rig, kind, w, shaft)
+        path = record_file(data, n)
+        rec = jg.load_recording(path, channel="DE")
+        kind, edm, clock, shaft = known_fault(rec, n)
+        w = (width_m or {}).get(n, edm)
+        r = faulted(rig, kind, w, shaft, clock)
         whole = jg.diagnose(rec.accel, rec.fs, geometry, shaft)
         m = int(round(duration * rec.fs))
         if rec.accel.size < m:
@@ -128,8 +153,9 @@ def predict(rig, data: pathlib.Path, records=tuple(FILES), duration: float = 1.0
         lo, hi = max(whole.band_hz[0], band[0]), min(whole.band_hz[1], band[1])
         verdicts = [d.verdict for d in sims]
         out[n] = {
-            "record": file,
+            "record": path.name,
             "fault": kind,
+            "clock": clock,
             "width_m": w,
             "shaft_hz": shaft,
             "measured": {
@@ -155,7 +181,7 @@ def predict(rig, data: pathlib.Path, records=tuple(FILES), duration: float = 1.0
             "family_within_6db": abs(sim_score - meas_score) <= 6.0,
         }
         print(
-            f"record {n} ({kind} {size} in): simulated {', '.join(verdicts)}, band "
+            f"record {n} ({kind} {edm / INCH:g} in): simulated {', '.join(verdicts)}, band "
             f"{band[0]:.0f}-{band[1]:.0f} Hz (measured {whole.verdict}, "
             f"{whole.band_hz[0]:.0f}-{whole.band_hz[1]:.0f} Hz); {kind} score "
             f"{sim_score:.1f} vs {meas_score:.1f} dB at {duration:g} s",
@@ -179,7 +205,8 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
     ap.add_argument("--rig", default="cwru-fitted", help="cwru-fitted, cwru, or a rig file")
-    ap.add_argument("--records", default=",".join(FILES))
+    ap.add_argument("--records", default=",".join(RECORDS),
+                    help="CWRU record numbers: drive-end race faults of known size")  # fmt: skip
     ap.add_argument("--duration", type=float, default=1.0, help="s simulated, and per piece")
     ap.add_argument("--seeds", default="5,6,7", help="slip seeds of the simulations")
     ap.add_argument("--dt", type=float, default=6e-6, help="integration step [s]")
@@ -191,11 +218,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--json", default=None, help="write the report here too")
     a = ap.parse_args(argv)
     records = [r.strip() for r in a.records.split(",")]
-    unknown = [r for r in records if r not in FILES]
-    if unknown:
-        ap.error(f"unknown record(s) {', '.join(unknown)}; known: {', '.join(FILES)}")
-    if not a.duration > 0:
-        ap.error("--duration must be > 0")
+    if not all(r.isdigit() for r in records):
+        ap.error(f"--records takes CWRU record numbers, e.g. 105,130; got {a.records!r}")
+    if not (0 < a.duration < float("inf") and 0 < a.dt < float("inf")):
+        ap.error("--duration and --dt must be finite and > 0")
+    if len(set(records)) != len(records):
+        ap.error(f"--records names a record twice: {a.records}")
     if a.width_mm is not None and not a.width_mm > 0:
         ap.error("--width-mm must be > 0")
     seeds = [int(s) for s in a.seeds.split(",")]

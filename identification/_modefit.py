@@ -555,7 +555,7 @@ def fit_modes(
             key=lambda ki: now[labels[ki[0]][ki[1]]],
         )
         b = rec_blocks[k][i]
-        f, _, spp, _, _ = spectra[k][i][0]
+        f, _, spp, _, h2 = spectra[k][i][0]
         model = np.asarray(model_db(theta, sizes)[k][i][0])
         gap = -_centred(model - records[k][i].psd_db[0], records[k][i])
         j = int(np.argmax(np.convolve(gap, np.ones(SMOOTH_BINS) / SMOOTH_BINS, "same")))
@@ -586,6 +586,7 @@ def fit_modes(
             at = n_lvl + 3 * sum(m for m, _ in sizes.values())
             at += 3 * sum(sizes[c][1] for c in blocks[: blocks.index(b) + 1])
             p_gap = 10.0 ** (model[j] / 10.0) * (10.0 ** (gap[j] / 10.0) - 1.0)
+            p_gap /= max(float(h2[j]), 1e-12)  # the term's level before the anti-alias filter
             db = float(np.clip(10.0 * math.log10(max(p_gap, 1e-300)), *BG_DB_BOUNDS))
             starts = [
                 np.insert(theta, at, [math.log(float(f[j])), math.log(z), db])

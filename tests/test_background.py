@@ -64,8 +64,11 @@ def test_background_noise_has_the_closed_form_psd():
 def test_decimation_response_is_the_filter_that_decimate_applies():
     """White noise at the integration rate through the public `jaxgear.decimate`: its
     Welch PSD at the output rate over the input's is ``decimation_response ** 2``, in
-    the pass band, over the -6 dB point at 0.45 fs and into the stop band, where a
-    background drawn at the output rate is now attenuated as the impacts are."""
+    the pass band, over the -6 dB point at 0.45 fs and down the transition band (-20 to
+    -40 dB), where a background drawn at the output rate is now attenuated as the
+    impacts are; the simulator's FFT evaluation on its draw grid gives the same values."""
+    from jaxgear._sim.simulate import response_on_rfft_grid
+
     n_sub, fs = 5, 12000.0
     with jax.enable_x64(True):
         w = jax.random.normal(jax.random.key(0), (2**20,), jnp.float64)
@@ -78,6 +81,9 @@ def test_decimation_response_is_the_filter_that_decimate_applies():
     assert jg.decimation_response(0.45 * fs, fs, n_sub) == pytest.approx(0.5, abs=1e-3)
     assert jg.decimation_response(0.49 * fs, fs, n_sub) < 0.01
     assert np.all(jg.decimation_response(f, fs, 1) == 1.0)  # no filter without decimation
+    for n in (1000, 1001):
+        direct = jg.decimation_response(np.fft.rfftfreq(n, 1.0), 1.0, n_sub)
+        np.testing.assert_allclose(response_on_rfft_grid(n, n_sub), direct, rtol=0, atol=1e-12)
 
 
 @pytest.fixture(scope="module")

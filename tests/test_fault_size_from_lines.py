@@ -43,17 +43,23 @@ def test_the_inversion_reads_a_curve_as_its_closed_form():
     assert res["estimate_mm"] is None and len(res["crossings_mm"]) == 2
     assert "not monotone" in res["why_no_estimate"] and len(res["consistent_mm"]) == 2
     assert not res["truth_in_consistent"]  # 0.4 mm scores 30 dB there, not 25 +- 2
+    assert not res["curve_monotone"] and res["consistent_reaches_grid_ends"] == [False, False]
+    # bad input is refused, not read: descending widths, a non-finite score
+    with pytest.raises(ValueError, match="ascending"):
+        b.invert(w[::-1], [curve], [25.0], 4.0, 0.3e-3)
+    with pytest.raises(ValueError, match="finite"):
+        b.invert(w, [curve], [np.nan], 4.0, 0.3e-3)
 
 
 def test_a_simulated_record_of_known_width_is_read_back():
-    """An outer-race slot of 0.14 mm on the shipped CWRU rig (on the score curve's slope,
-    where the ball's drop into the slot nears its contact deflection), simulated on two
-    seeds that the curve does not use, is read back from a five-width curve on two other
-    seeds: 0.5 s at 12 kHz each, one vmapped program."""
+    """An outer-race slot of 0.15 mm on the shipped CWRU rig (on the score curve's slope,
+    where the ball's drop into the slot nears its contact deflection, and between two of
+    the curve's widths), simulated on two seeds that the curve does not use, is read back
+    from a five-width curve on two other seeds: 0.5 s at 12 kHz each, one program."""
     b = _bench()
     rig = jg.set_path(jg.rig("cwru", fitted=True), "operating.shaft_hz", 29.95)
     grid = [0.1e-3, 0.12e-3, 0.14e-3, 0.16e-3, 0.2e-3]
-    truth = 0.14e-3
+    truth = 0.15e-3
 
     def faulted(w):
         return jg.with_fault(rig, "de", jg.fault("outer", w, angle=jg.clock_angle(6)))
@@ -66,5 +72,5 @@ def test_a_simulated_record_of_known_width_is_read_back():
     sim = np.reshape(scores[: 2 * len(grid)], (2, len(grid)))
     assert np.all(np.diff(np.median(sim, axis=0)) > 0)  # the slope: a rising curve
     res = b.invert(np.asarray(grid), sim, scores[-2:], tol=3.0, truth=truth)
-    assert res["estimate_mm"] == pytest.approx(0.14, rel=0.15), res
+    assert res["estimate_mm"] == pytest.approx(0.15, rel=0.15), res
     assert res["truth_in_consistent"], res

@@ -158,6 +158,16 @@ def decimation_response(freq, fs: float, n_sub: int) -> np.ndarray:
     return np.abs(out).reshape(f.shape)
 
 
+def response_on_rfft_grid(n: int, n_sub: int) -> np.ndarray:
+    """`decimation_response` on the FFT grid of ``n`` output samples (``n // 2 + 1``
+    values, the grid `background_noise` shapes on), by one zero-padded FFT of the taps:
+    the same values as the direct sum, at a long record's length in a small fraction of
+    its time."""
+    if n_sub == 1:
+        return np.ones(n // 2 + 1)
+    return np.abs(np.fft.rfft(_lowpass_taps(n_sub), n * n_sub)[: n // 2 + 1])
+
+
 def decimate(x: Float[Array, " n"], n_sub: int) -> Float[Array, " m"]:
     """Low-pass and keep every n_sub-th sample; x carries the FIR half-length of
     extra samples at both ends, so no output sample sees the record's edge."""
@@ -229,11 +239,10 @@ def trajectory(rig: Rig, slip_key, dt, plan: Plan, adjoint=None):
     # another record's stream); drawn through the anti-alias filter's response, as
     # the impacts were filtered above
     if any(blk.background for blk in rig.blocks.values()):
-        grid = np.fft.rfftfreq(out.shape[0], d=1.0)  # cycles per output sample
         out = add_background(
             rig, plan.channels, out, 1.0 / (dt * plan.n_sub),
             jax.random.fold_in(slip_key, BACKGROUND_STREAM),
-            response=decimation_response(grid, 1.0, plan.n_sub),
+            response=response_on_rfft_grid(out.shape[0], plan.n_sub),
         )
     ok = eq_ok & (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(out))
     return out, ok
