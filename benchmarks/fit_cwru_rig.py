@@ -54,14 +54,13 @@ import jax  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
-from predict_cwru_faults import FILES as FAULT_FILES  # noqa: E402  (benchmarks/ on the path)
-from predict_cwru_faults import faulted, predict, summary  # noqa: E402
+from predict_cwru_faults import RECORDS as FAULT_RECORDS  # noqa: E402  (benchmarks/ on the path)
+from predict_cwru_faults import faulted, known_fault, predict, record_file, summary  # noqa: E402
 
 import identification as idf  # noqa: E402
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 INCH = 25.4e-3
-FILES = {"97": ("normal_0_97.mat", None, None), **FAULT_FILES}
 #: DE block parameters fitted (shared); with the FE channel, the FE block's too.
 PATHS = [f"blocks.de.{f}" for f in jg.FITTABLE]
 FE_PATHS = [f"blocks.fe.{f}" for f in jg.FITTABLE]
@@ -159,7 +158,7 @@ def main() -> None:
     )
     ap.add_argument("--check-s", type=float, default=0.5, help="s per fresh seed, PSD misfit")
     ap.add_argument("--predict-s", type=float, default=1.0, help="s simulated for diagnose")
-    ap.add_argument("--predict", default="105,130,209,234")
+    ap.add_argument("--predict", default=",".join(FAULT_RECORDS))
     ap.add_argument(
         "--out",
         default=None,
@@ -189,10 +188,8 @@ def main() -> None:
     if names[0] != "97":
         sys.exit("--records must start with 97 (the healthy record, the rig shipped)")
     d48, d12 = (float(v) for v in a.durations.split(","))
-    bad = [n for n in a.predict.split(",") if n not in FAULT_FILES]
-    if bad:  # checked before the fit, not after it
-        sys.exit(f"--predict: no known fault record {', '.join(bad)}; known: "
-                 f"{', '.join(FAULT_FILES)}")  # fmt: skip
+    for n in a.predict.split(","):  # checked before the fit, not after it
+        known_fault(jg.load_recording(record_file(a.data, n), channel="DE"), n)
     t_all = time.perf_counter()
 
     channels = [c.strip().upper() for c in a.channels.split(",")]
@@ -203,8 +200,9 @@ def main() -> None:
     base = jg.rig("cwru") if a.start is None else jg.load_config(pathlib.Path(a.start).read_text())
     rigs, targets, recs, durations = [], [], {}, []
     for n in names:
-        file, kind, size = FILES[n]
+        file = record_file(a.data, n).name
         rec = jg.load_recording(data / file, channel="DE")
+        kind, width = (None, None) if n == "97" else known_fault(rec, n)[:2]
         recs[n] = rec
         band, nps = _settings(rec.fs)
         record = tuple(
@@ -218,7 +216,7 @@ def main() -> None:
             for c, dof in zip(channels, dofs)
         )
         d = d48 if rec.fs > 24000 else d12
-        r = _rig_for(base, rec, kind, None if size is None else size * INCH)
+        r = _rig_for(base, rec, kind, width)
         r = idf.with_excitation(r, 0.45 * rec.fs)
         r = idf.calibrate_excitation(r, record[0], duration=d, dt=a.dt)
         rigs.append(r)
@@ -349,7 +347,7 @@ def main() -> None:
                 out.append({d: np.asarray(sig.channels[d]) for d in dofs})
         misfit[n] = {"channels": {}}
         for c, t in zip(channels, targets[k]):
-            x = jg.load_recording(data / FILES[n][0], channel=c).accel
+            x = jg.load_recording(record_file(a.data, n), channel=c).accel
             sim = np.stack([m[t.channel] for m in sims])
             start = np.stack([m[t.channel] for m in starts])
             before = idf.log_psd_distance(start, x, rec.fs, t.band, t.nperseg[0])

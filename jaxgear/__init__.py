@@ -76,6 +76,7 @@ from ._physics.speed import table_speed as table_speed
 from ._physics.speed import tacho_times as tacho_times
 from ._sim.batch import simulate_batch as simulate_batch
 from ._sim.batch import stack_rigs as stack_rigs
+from ._sim.sensor_path import BACKGROUND_STREAM as BACKGROUND_STREAM
 from ._sim.simulate import DEFAULT_DT as DEFAULT_DT
 from ._sim.simulate import DEFAULT_SETTLE as DEFAULT_SETTLE
 from ._sim.simulate import Plan as Plan

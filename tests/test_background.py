@@ -90,7 +90,6 @@ def test_decimation_response_is_the_filter_that_decimate_applies():
 def cwru_runs():
     """Short CWRU runs on seed 3: the rig as built, with a silent term, with a live
     term on the drive end, and with the same term on both ends (both channels saved)."""
-    from jaxgear._sim.sensor_path import BACKGROUND_STREAM
 
     with jax.enable_x64(True):
         base = jg.rig("cwru")
@@ -110,7 +109,7 @@ def cwru_runs():
         response = jg.decimation_response(np.fft.rfftfreq(n, 1.0 / FS), FS, n_sub)
         want = {}
         for b in ("de", "fe"):
-            key = jax.random.fold_in(jax.random.fold_in(jax.random.key(3), BACKGROUND_STREAM),
+            key = jax.random.fold_in(jax.random.fold_in(jax.random.key(3), jg.BACKGROUND_STREAM),
                                      list(base.blocks).index(b))  # fmt: skip
             want[b] = np.asarray(jg.background_noise(key, n, FS, {"b1": term}, None, response))
     return runs, want
