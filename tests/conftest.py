@@ -77,6 +77,7 @@ _LONG_FIRST = (
     "02_fault_types_and_sizes.ipynb",  # 61 s
     "test_sensor_modes.py",  # 59 s
     "test_sim2real.py",  # 46 s
+    "test_fault_size_from_lines.py",  # 36 s
     "04_monte_carlo_dataset.ipynb",  # 42 s
     "test_readme_examples.py",  # 35 s
     "01_paper_ball_fault.ipynb",  # 34 s
