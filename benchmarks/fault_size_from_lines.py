@@ -42,7 +42,6 @@ The 0.028 in record 3001 is left out: its NTN bearing's geometry is not known.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import pathlib
 import sys
@@ -52,7 +51,13 @@ import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))  # the predictions' record helpers
-from predict_cwru_faults import faulted, known_fault, record_file  # noqa: E402
+from predict_cwru_faults import (  # noqa: E402
+    faulted,
+    known_fault,
+    load_rig,
+    record_file,
+    write_report,
+)
 
 #: the records read by default (module notes)
 RECORDS = ("105", "130", "197", "209", "234", "148")
@@ -250,10 +255,7 @@ def main(argv=None) -> dict:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    if a.rig in ("cwru", "cwru-fitted"):
-        rig = jg.rig("cwru", fitted=a.rig == "cwru-fitted")
-    else:
-        rig = jg.load_config(pathlib.Path(a.rig).read_text())
+    rig = load_rig(a.rig)
     t0 = time.perf_counter()
     cases = run(rig, pathlib.Path(a.data), records, widths, seeds, a.duration, a.dt, a.tol_db)
     out = {
@@ -269,10 +271,7 @@ def main(argv=None) -> dict:
         "records": cases,
         "wall_s": round(time.perf_counter() - t0, 1),
     }
-    text = json.dumps(out, indent=1, allow_nan=False)
-    print(text)
-    if a.json:
-        pathlib.Path(a.json).write_text(text + "\n")
+    write_report(out, a.json)
     return out
 
 

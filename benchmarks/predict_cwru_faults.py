@@ -93,6 +93,23 @@ def faulted(rig, kind: str, width_m: float, shaft_hz: float, clock: float | None
     return jg.with_fault(r, "de", jg.fault(kind, width_m, angle=angle))
 
 
+def load_rig(spec: str):
+    """The rig of a ``--rig`` option: ``cwru-fitted``, ``cwru`` or a rig file."""
+    import jaxgear as jg
+
+    if spec in ("cwru", "cwru-fitted"):
+        return jg.rig("cwru", fitted=spec == "cwru-fitted")
+    return jg.load_config(pathlib.Path(spec).read_text())
+
+
+def write_report(out: dict, path: str | None) -> None:
+    """Print the report as JSON, and write it to ``path`` too if given."""
+    text = json.dumps(out, indent=1, allow_nan=False)
+    print(text)
+    if path:
+        pathlib.Path(path).write_text(text + "\n")
+
+
 def healthy_background(data: pathlib.Path, fs: float) -> np.ndarray:
     """The healthy record 97's DE signal [m/s^2] at ``fs`` (decimated from 48 kHz with an
     anti-alias FIR): a stand-in for the vibration from sources other than the bearing."""
@@ -234,10 +251,7 @@ def main(argv=None) -> dict:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    if a.rig in ("cwru", "cwru-fitted"):
-        rig = jg.rig("cwru", fitted=a.rig == "cwru-fitted")
-    else:
-        rig = jg.load_config(pathlib.Path(a.rig).read_text())
+    rig = load_rig(a.rig)
     t0 = time.perf_counter()
     widths = None if a.width_mm is None else dict.fromkeys(records, a.width_mm * 1e-3)
     preds = predict(rig, pathlib.Path(a.data), records, a.duration, seeds, a.dt, widths,
@@ -253,10 +267,7 @@ def main(argv=None) -> dict:
         "predictions": preds,
         "wall_s": round(time.perf_counter() - t0, 1),
     }
-    text = json.dumps(out, indent=1, allow_nan=False)
-    print(text)
-    if a.json:
-        pathlib.Path(a.json).write_text(text + "\n")
+    write_report(out, a.json)
     return out
 
 

@@ -23,7 +23,6 @@ DOFs (``de.ped_x``, ``de.shaft_x``), at clearance 0 and -2 um.
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import sys
 import time
@@ -31,6 +30,9 @@ import time
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))  # the predictions' report writer
+from predict_cwru_faults import write_report  # noqa: E402
+
 EDGES_HZ = (3000, 3500, 4000, 4500, 5000, 5250, 5500, 5750, 5900, 6000)
 RECORDS = {
     "97": "normal_0_97.mat",
@@ -128,10 +130,7 @@ def main(argv=None) -> dict:
         "clock_3": clock_3(),
     }
     out["wall_s"] = round(time.perf_counter() - t0, 1)
-    text = json.dumps(out, indent=1, allow_nan=False)
-    print(text)
-    if a.json:
-        pathlib.Path(a.json).write_text(text + "\n")
+    write_report(out, a.json)
     return out
 
 
