@@ -141,8 +141,8 @@ def invert(widths, sim_scores, meas_scores, tol, truth, rng=None, n_boot=1000) -
         "consistent_mm": [[round(1e3 * a, 4), round(1e3 * b, 4)] for a, b in sets],
         # an interval that ends at the grid's first or last width may go on beyond it
         "consistent_reaches_grid_ends": [
-            bool(sets) and sets[0][0] <= widths[0] * (1 + 1e-9),
-            bool(sets) and sets[-1][1] >= widths[-1] * (1 - 1e-9),
+            bool(sets and sets[0][0] <= widths[0] * (1 + 1e-9)),
+            bool(sets and sets[-1][1] >= widths[-1] * (1 - 1e-9)),
         ],
         "truth_in_consistent": any(a * (1 - 1e-9) <= truth <= b * (1 + 1e-9) for a, b in sets),
         "bootstrap": {

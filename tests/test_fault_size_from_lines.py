@@ -2,6 +2,7 @@
 curve against closed forms, and a simulated record of known width read back."""
 
 import importlib.util
+import json
 import pathlib
 
 import numpy as np
@@ -35,6 +36,7 @@ def test_the_inversion_reads_a_curve_as_its_closed_form():
     assert hi == pytest.approx(0.1 * 2 ** ((25.0 + 4 - 10.5) / 20), rel=2e-3)
     assert res["truth_in_consistent"] and res["why_no_estimate"] is None  # 0.144-0.190 mm
     assert res["bootstrap"]["single_crossing_fraction"] == 1.0
+    json.dumps(res, allow_nan=False)  # the report is plain JSON (a numpy bool is not)
     # above the whole curve, below it, and a curve that rises and falls: no estimate
     assert b.invert(w, [curve], [95.0], 4.0, 0.3e-3)["why_no_estimate"].endswith("above the curve")
     assert b.invert(w, [curve], [-5.0], 4.0, 0.3e-3)["why_no_estimate"].endswith("below the curve")
