@@ -3,7 +3,9 @@
 The whole run (equilibrium, integration, anti-alias filtering, decimation) is one
 jitted program. Only the requested sensor accelerations are saved, once per step;
 they are low-pass filtered (windowed-sinc FIR, -6 dB at 0.45 fs) and decimated to
-the output rate, as an accelerometer's data acquisition would.
+the output rate, as an accelerometer's data acquisition would. A block's background
+(`BackgroundTerm`) is drawn at the output rate through the same filter's response
+(`decimation_response`), since the acquisition filters the whole signal.
 """
 
 from __future__ import annotations
