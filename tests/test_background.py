@@ -81,7 +81,7 @@ def test_decimation_response_is_the_filter_that_decimate_applies():
     assert jg.decimation_response(0.45 * fs, fs, n_sub) == pytest.approx(0.5, abs=1e-3)
     assert jg.decimation_response(0.49 * fs, fs, n_sub) < 0.01
     assert np.all(jg.decimation_response(f, fs, 1) == 1.0)  # no filter without decimation
-    for n in (1000, 1001):
+    for n in (1000, 1001, 20):  # 20 samples: shorter than the filter's taps
         direct = jg.decimation_response(np.fft.rfftfreq(n, 1.0), 1.0, n_sub)
         np.testing.assert_allclose(response_on_rfft_grid(n, n_sub), direct, rtol=0, atol=1e-12)
 

@@ -167,7 +167,10 @@ def response_on_rfft_grid(n: int, n_sub: int) -> np.ndarray:
     its time."""
     if n_sub == 1:
         return np.ones(n // 2 + 1)
-    return np.abs(np.fft.rfft(_lowpass_taps(n_sub), n * n_sub)[: n // 2 + 1])
+    h = _lowpass_taps(n_sub)
+    if n * n_sub < h.size:  # a record shorter than the filter: the FFT would crop the taps
+        return decimation_response(np.fft.rfftfreq(n, 1.0), 1.0, n_sub)
+    return np.abs(np.fft.rfft(h, n * n_sub)[: n // 2 + 1])
 
 
 def decimate(x: Float[Array, " n"], n_sub: int) -> Float[Array, " m"]:
