@@ -55,6 +55,7 @@ from predict_cwru_faults import (  # noqa: E402
     faulted,
     known_fault,
     load_rig,
+    piece_diagnoses,
     record_file,
     write_report,
 )
@@ -163,13 +164,8 @@ def run(rig, data: pathlib.Path, records, widths_mm, seeds, duration, dt, tol) -
         path = record_file(data, n)
         rec = jg.load_recording(path, channel="DE")
         kind, size, clock, shaft = known_fault(rec, n)
-        m = int(round(duration * rec.fs))
-        if rec.accel.size < 2 * m:
-            raise SystemExit(f"record {n} gives fewer than two pieces of {duration:g} s")
-        meas = [
-            jg.diagnose(rec.accel[i * m : (i + 1) * m], rec.fs, geometry, shaft).scores[kind]
-            for i in range(rec.accel.size // m)
-        ]
+        pieces = piece_diagnoses(rec, n, duration, geometry, shaft, least=2)
+        meas = [d.scores[kind] for d in pieces]
         rigs = [faulted(rig, kind, w * 1e-3, shaft, clock) for w in widths_mm]
         sim = []
         for s in seeds:

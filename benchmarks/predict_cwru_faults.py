@@ -79,6 +79,21 @@ def known_fault(rec, n: str) -> tuple[str, float, float | None, float]:
     return kind, size * INCH, info.get("position"), float(rec.shaft_hz)
 
 
+def piece_diagnoses(rec, n: str, duration: float, geometry, shaft_hz: float, least: int = 1):
+    """Record ``n``'s disjoint pieces of ``duration`` seconds, each read by
+    `jaxgear.diagnose`: the measured side of a comparison at equal length (module
+    notes); fewer than ``least`` pieces is an error."""
+    import jaxgear as jg
+
+    m = int(round(duration * rec.fs))
+    if rec.accel.size < least * m:
+        raise SystemExit(f"record {n} gives fewer than {least} piece(s) of {duration:g} s")
+    return [
+        jg.diagnose(rec.accel[i * m : (i + 1) * m], rec.fs, geometry, shaft_hz)
+        for i in range(rec.accel.size // m)
+    ]
+
+
 def faulted(rig, kind: str, width_m: float, shaft_hz: float, clock: float | None = 6):
     """``rig`` at ``shaft_hz`` with a drive-end fault of ``kind`` and slot ``width_m``.
     An outer-race slot at 6 o'clock lies at the centre of the load zone (the static
@@ -145,14 +160,9 @@ def predict(rig, data: pathlib.Path, records=RECORDS, duration: float = 1.0,
         w = (width_m or {}).get(n, edm)
         r = faulted(rig, kind, w, shaft, clock)
         whole = jg.diagnose(rec.accel, rec.fs, geometry, shaft)
-        m = int(round(duration * rec.fs))
-        if rec.accel.size < m:
-            raise SystemExit(f"record {n} is shorter than --duration {duration:g} s")
-        pieces = [
-            jg.diagnose(rec.accel[i * m : (i + 1) * m], rec.fs, geometry, shaft)
-            for i in range(rec.accel.size // m)
-        ]
+        pieces = piece_diagnoses(rec, n, duration, geometry, shaft)
         if background == "healthy":
+            m = int(round(duration * rec.fs))
             r = jg.set_path(r, "operating.force_psd", 0.0)
             r = jg.with_background(r, "de", {})  # record 97 stands for all of it
             bg = healthy_background(data, rec.fs)

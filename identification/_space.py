@@ -130,10 +130,16 @@ class ParamSpace:
         return [UNITS.get(split_record(p)[0].rsplit(".", 1)[-1], "-") for p in self.paths]
 
 
+def _named_field(path: str) -> tuple[str, str] | None:
+    """(set, field) of a path into a block's named set, ``blocks.B.<set>.NAME.<field>``
+    (a sensor mode or a background term); None for any other path."""
+    parts = split_record(path)[0].split(".")
+    return (parts[2], parts[4]) if len(parts) == 5 and parts[0] == "blocks" else None
+
+
 def _signed(path: str) -> bool:
     """A sensor mode's gain: fitted at its sign (module docstring)."""
-    parts = split_record(path)[0].split(".")
-    return len(parts) == 5 and parts[2] == "modes" and parts[4] == "gain"
+    return _named_field(path) == ("modes", "gain")
 
 
 def _positive_scalar(rig: Rig, path: str, what: str = "") -> float:
@@ -153,15 +159,16 @@ def _positive_scalar(rig: Rig, path: str, what: str = "") -> float:
     return v
 
 
+#: the damping ratios of a block's named sets: a sensor mode's, a background term's
+_DAMPING_RATIOS = (("modes", "zeta"), ("background", "zeta"))
+
+
 def _lower_floor(path: str) -> float:
     """Physical floor of a parameter: a sensor mode's or a background term's damping
     ratio stays at least `ZETA_FLOOR` (lighter, its peak is narrower than a Welch bin and
     rings longer than the simulated record: the fit then trades gain against damping in
     one bin)."""
-    parts = path.split(".")
-    if len(parts) == 5 and parts[2] in ("modes", "background") and parts[4] == "zeta":
-        return ZETA_FLOOR
-    return 0.0
+    return ZETA_FLOOR if _named_field(path) in _DAMPING_RATIOS else 0.0
 
 
 def _upper_cap(rig: Rig, path: str) -> float:
@@ -171,7 +178,7 @@ def _upper_cap(rig: Rig, path: str) -> float:
     parts = path.split(".")
     if len(parts) == 4 and parts[0] == "blocks" and parts[2] == "fault" and parts[3] == "width":
         return 0.5 * float(np.asarray(rig.blocks[parts[1]].geometry.d_ball))
-    if len(parts) == 5 and parts[2] in ("modes", "background") and parts[4] == "zeta":
+    if _named_field(path) in _DAMPING_RATIOS:
         return ZETA_CAP
     return np.inf
 

@@ -1,30 +1,19 @@
 """The fault-size inversion of benchmarks/fault_size_from_lines.py: its reading of a score
 curve against closed forms, and a simulated record of known width read back."""
 
-import importlib.util
 import json
-import pathlib
 
 import numpy as np
 import pytest
+from bench_support import load_benchmark
 
 import jaxgear as jg
-
-REPO = pathlib.Path(__file__).resolve().parents[1]
-
-
-def _bench():
-    path = REPO / "benchmarks" / "fault_size_from_lines.py"
-    spec = importlib.util.spec_from_file_location("fault_size_from_lines", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_the_inversion_reads_a_curve_as_its_closed_form():
     """A curve linear in log width, c = 10 + 20 log2(w / 0.1 mm): the crossing of level L
     is 0.1 mm * 2^((L - 10) / 20) and the widths within tol are that of L -+ tol."""
-    b = _bench()
+    b = load_benchmark("fault_size_from_lines")
     w = 0.1e-3 * 2.0 ** np.arange(5)  # 0.1 ... 1.6 mm
     curve = 10.0 + 20.0 * np.log2(w / 0.1e-3)
     res = b.invert(w, [curve, curve + 1.0], [25.0, 26.0, 24.0], tol=4.0, truth=0.16e-3)
@@ -58,7 +47,7 @@ def test_a_simulated_record_of_known_width_is_read_back():
     where the ball's drop into the slot nears its contact deflection, and between two of
     the curve's widths), simulated on two seeds that the curve does not use, is read back
     from a five-width curve on two other seeds: 0.5 s at 12 kHz each, one program."""
-    b = _bench()
+    b = load_benchmark("fault_size_from_lines")
     rig = jg.set_path(jg.rig("cwru", fitted=True), "operating.shaft_hz", 29.95)
     grid = [0.1e-3, 0.12e-3, 0.14e-3, 0.16e-3, 0.2e-3]
     truth = 0.15e-3

@@ -2,19 +2,16 @@
 the shared records): other CWRU names, files of several records, tables with a time
 column, outputs that would overwrite the input, sizes that exhaust memory."""
 
-import importlib.util
 import json
-import pathlib
 
 import numpy as np
 import pytest
 import scipy.io
+from bench_support import load_benchmark
 
 import jaxgear as jg
 from jaxgear.cli import main
 from jaxgear.diagnostics import load
-
-REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
 def _vars(path):
@@ -60,13 +57,6 @@ def test_a_name_without_a_rate_gets_it_from_the_shaft_lines(data_dir, tmp_path):
     assert rec.fs == 12000.0 and rec.meta["fs_assumed"]
 
 
-def _bench(name):
-    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_cwru_catalogue_agrees_with_every_shared_records_name(data_dir, tmp_path):
     """The catalogue (the Bearing Data Center's tables) against an independent source,
     the archive names of the 15 shared records: same fault, size, position, load, end and
@@ -105,13 +95,14 @@ def test_cwru_download_names_are_labelled_and_read_on_the_faulted_bearing(data_d
     rec = load(tmp_path / "282.mat")
     assert rec.meta["channel"] == "FE" and rec.meta["cwru"]["end"] == "FE"
     assert load(tmp_path / "B007_0.mat").meta["cwru"]["record"] == 118
-    assert _bench("diagnose_cwru").label("baseline_2.mat")["fault"] == "none"  # MFPT healthy
-    lab = _bench("diagnose_cwru").label("282.mat")
+    diagnose_cwru = load_benchmark("diagnose_cwru")
+    assert diagnose_cwru.label("baseline_2.mat")["fault"] == "none"  # MFPT healthy
+    lab = diagnose_cwru.label("282.mat")
     assert (lab["end"], lab["fault"], lab["size_in"], lab["load_hp"]) == ("FE", "ball", 0.007, 0)
-    s2r = _bench("sim2real").parse_cwru_name("282.mat")
+    s2r = load_benchmark("sim2real").parse_cwru_name("282.mat")
     assert (s2r["bearing"], s2r["label"], s2r["fs"]) == ("fe", "ball", 12000.0)
     with pytest.raises(ValueError):
-        _bench("sim2real").parse_cwru_name("B007_0.mat")  # the name alone says nothing
+        load_benchmark("sim2real").parse_cwru_name("B007_0.mat")  # the name alone says nothing
     renamed = tmp_path / "12k_Drive_End_IR007_1_105.mat"  # a name the table contradicts
     renamed.write_bytes((src / "12k_Drive_End_IR007_0_105.mat").read_bytes())
     assert any("not looked up in the CWRU catalogue" in n for n in load(renamed).meta["notes"])
@@ -229,11 +220,7 @@ def test_simulate_refuses_a_step_count_that_exhausts_memory(tmp_path, capsys):
 
 
 def test_diagnose_benchmark_reports_unreadable_records_and_bad_folders(data_dir, tmp_path):
-    spec = importlib.util.spec_from_file_location(
-        "diagnose_cwru", REPO / "benchmarks" / "diagnose_cwru.py"
-    )
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_benchmark("diagnose_cwru")
     folder = tmp_path / "recs"
     folder.mkdir()
     m = _vars(data_dir / "cwru/12k_Drive_End_IR007_0_105.mat")

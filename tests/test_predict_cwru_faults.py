@@ -1,23 +1,11 @@
 """Predictions of the shipped CWRU rig for fault records of known kind and size
 (benchmarks/predict_cwru_faults.py, issue 14), against the measured records."""
 
-import importlib.util
-import pathlib
-
 import numpy as np
 import pytest
+from bench_support import load_benchmark
 
 import jaxgear as jg
-
-REPO = pathlib.Path(__file__).resolve().parents[1]
-
-
-def _bench():
-    path = REPO / "benchmarks" / "predict_cwru_faults.py"
-    spec = importlib.util.spec_from_file_location("predict_cwru_faults", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_family_scores_depend_on_the_record_length(data_dir):
@@ -38,7 +26,7 @@ def test_family_scores_depend_on_the_record_length(data_dir):
 
 @pytest.fixture(scope="module")
 def predictions(data_dir):
-    return _bench().predict(
+    return load_benchmark("predict_cwru_faults").predict(
         jg.rig("cwru", fitted=True), data_dir, ("105", "130"), duration=1.0, seeds=(5,)
     )
 
@@ -59,5 +47,5 @@ def test_shipped_rig_predicts_the_known_0007_in_faults(predictions):
 
 
 def test_summary_counts_the_targets(predictions):
-    s = _bench().summary(predictions)
+    s = load_benchmark("predict_cwru_faults").summary(predictions)
     assert s["records"] == 2 and s["verdict_right"] == 2 and s["family_within_6db"] == 2

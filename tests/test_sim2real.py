@@ -1,7 +1,6 @@
 """Sim-to-real benchmark (benchmarks/sim2real.py, issue 16): the example spec, the CWRU
 file-name parser on every shared record, and a tiny end-to-end run."""
 
-import importlib.util
 import json
 import pathlib
 import shutil
@@ -10,17 +9,11 @@ import sys
 
 import numpy as np
 import pytest
+from bench_support import load_benchmark
 
 import jaxgear as jg
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-
-
-def _bench():
-    spec = importlib.util.spec_from_file_location("sim2real", REPO / "benchmarks" / "sim2real.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 # label, faulted bearing, size [in], outer-race position of every shared CWRU record
@@ -51,13 +44,13 @@ def test_example_spec_parses():
     with pytest.raises(jg.ParameterError, match="cwru-sim2real"):
         jg.example_dataset_spec("nope")
     # the benchmark's overrides keep it valid
-    small = _bench().training_spec("cwru", 8, 0.25, 1e-5)
+    small = load_benchmark("sim2real").training_spec("cwru", 8, 0.25, 1e-5)
     s = jg.parse_dataset_spec(small)
     assert (s.n_samples, s.duration, s.dt, s.rig) == (8, 0.25, 1e-5, "cwru")
 
 
 def test_the_cache_is_keyed_by_the_specs_values_not_its_text(tmp_path):
-    s2r = _bench()
+    s2r = load_benchmark("sim2real")
     spec = s2r.training_spec("cwru-fitted", 16, 0.5, None)
     same = "# a comment\n" + spec.replace("seed = 16 ", "seed = 16  # reworded\n#")
     assert same != spec and s2r.store_path(same, tmp_path) == s2r.store_path(spec, tmp_path)
@@ -78,7 +71,7 @@ def test_cli_prints_the_named_example(capsys):
 
 
 def test_label_parser_on_every_shared_record(data_dir):
-    b = _bench()
+    b = load_benchmark("sim2real")
     files = sorted(p.name for p in (data_dir / "cwru").glob("*.mat"))
     assert set(files) == set(SHARED), "a shared CWRU record without an expected label here"
     for name in files:
@@ -96,7 +89,7 @@ def test_label_parser_on_every_shared_record(data_dir):
 
 
 def test_features_are_gain_invariant_and_rate_independent():
-    b = _bench()
+    b = load_benchmark("sim2real")
     rng = np.random.default_rng(0)
     g = jg.bearing("skf6205")
     fs48 = 48000.0
@@ -119,7 +112,7 @@ def test_family_windows_put_a_fault_line_at_the_same_place_for_any_bearing():
     the first window (raw and pre-whitened SES) for a 6205 and a 6203 alike; the inner
     windows hold no line; gain-invariant. The impacts jitter by 1 % of their spacing
     (slip), as a bearing's do: pre-whitening removes strictly periodic signals."""
-    b = _bench()
+    b = load_benchmark("sim2real")
     fs, fr = b.FS, 29.95
     t = np.arange(int(0.5 * fs)) / fs
     rng = np.random.default_rng(2)
@@ -144,7 +137,7 @@ def test_family_windows_put_a_fault_line_at_the_same_place_for_any_bearing():
 def test_shaft_modulation_puts_shaft_lines_in_a_healthy_envelope():
     """The augmentation adds 1x/2x shaft lines to the SES of broadband noise (the
     unbalance the simulated rotor lacks), is seeded, and leaves gain invariance alone."""
-    b = _bench()
+    b = load_benchmark("sim2real")
     fs, fr = b.FS, 29.95
     x = np.random.default_rng(1).normal(size=int(0.5 * fs))
     g = jg.bearing("skf6205")
@@ -163,7 +156,7 @@ def test_shifted_folds_and_the_joint_choice():
     """`validation_folds` with a domain: two folds split by sample at the domain's median,
     each sample validated once; `train` scores every (feature set, classifier) pair on
     them and refits the best on all rows."""
-    b = _bench()
+    b = load_benchmark("sim2real")
     rng = np.random.default_rng(0)
     template = b.features(rng.normal(size=3000), b.FS, jg.bearing("skf6205"), 29.95)
     n = 32
